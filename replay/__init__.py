@@ -1,0 +1,1 @@
+"""slopewatch.replay: offline replay, the paper's figures, validation, strength reduction, sweeps."""

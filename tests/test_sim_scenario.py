@@ -1,0 +1,75 @@
+import math
+
+import pytest
+
+from sim.scenario import Scenario, ScenarioError, load_scenario, scenario_from_toml
+
+
+@pytest.mark.parametrize("name", ["paper", "quick"])
+def test_builtin_scenarios_load_and_round_trip(name):
+    s = load_scenario(name)
+    assert s.name == name
+    assert Scenario.from_dict(s.to_dict()) == s
+
+
+def test_units_are_converted_to_si():
+    s = load_scenario("paper")
+    assert s.box.width == pytest.approx(0.2)
+    assert s.material.shear_modulus == pytest.approx(469e6)
+    assert s.bond.normal_stiffness == pytest.approx(1670e9)
+    assert s.bond.area == pytest.approx(math.pi * 0.0008**2)
+    assert s.bond.polar_moment == pytest.approx(math.pi * 0.0008**4 / 2)
+
+
+def test_plate_positions_and_overrides():
+    s = load_scenario("paper")
+    assert s.with_overrides(plate_position="a").plate.x == pytest.approx(-0.0525)
+    assert s.with_overrides(plate_position="-70").plate.x == pytest.approx(-0.070)
+    assert s.with_overrides(plate_position="-70").plate.position is None
+    with pytest.raises(ScenarioError, match="unknown plate position 'Z'"):
+        s.with_overrides(plate_position="Z")
+
+
+def test_strength_reduction_divides_shear_strength_and_tan_phi_only():
+    s = load_scenario("paper").with_overrides(strength_reduction=1.12)
+    base = load_scenario("paper")
+    assert s.effective_shear_strength == pytest.approx(base.effective_shear_strength / 1.12)
+    assert s.effective_friction == pytest.approx(base.material.friction / 1.12)
+    assert s.effective_normal_strength == pytest.approx(base.effective_normal_strength)
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ({"pile": {"height_mm": -1}}, r"pile.height must be > 0"),
+        ({"material": {"restitution": 0}}, r"material.restitution must be in \(0, 1\]"),
+        ({"material": {"friction": "a lot"}}, r"material.friction must be a finite number"),
+        ({"bond": {"radius_mm": 5}}, r"bond.radius must be > 0 and at most the grain radius"),
+        ({"pile": {"colour": 3}}, r"unknown key\(s\) in \[pile\]: colour"),
+        ({"wind": {}}, r"unknown key\(s\) wind"),
+        ({"seed": 1.5}, r"seed must be an integer"),
+        ({"plate": {"position": "B", "x_mm": -60}}, r"plate.position or plate.x_mm, not both"),
+    ],
+)
+def test_bad_values_give_one_line_errors(data, message):
+    with pytest.raises(ScenarioError, match=message) as info:
+        scenario_from_toml(data, "my.toml")
+    assert str(info.value).startswith("my.toml: ")
+    assert "\n" not in str(info.value)
+
+
+def test_missing_and_malformed_files(tmp_path):
+    with pytest.raises(ScenarioError, match="no such scenario file"):
+        load_scenario(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[pile\n")
+    with pytest.raises(ScenarioError, match="bad.toml: invalid TOML"):
+        load_scenario(bad)
+
+
+def test_derived_geometry():
+    s = load_scenario("paper")
+    assert s.pile_top_y == pytest.approx(s.box.y_floor + s.pile.height)
+    assert s.surface_y(s.pile.crest_x - 0.01) == pytest.approx(s.pile_top_y)
+    assert s.surface_y(s.toe_x + 0.001) == pytest.approx(s.box.y_floor)
+    assert s.probe_e_xy[0] == pytest.approx(s.pile.crest_x)
