@@ -266,10 +266,12 @@ class Scenario:
         strength_reduction: float | None = None,
         duration: float | None = None,
         frame_interval: float | None = None,
+        dt: float | None = None,
     ) -> "Scenario":
         """A copy with the usual run options changed (CLI ``--seed``, ``--plate``, ...).
 
-        ``plate_position`` is a named position (``"A"``-``"D"``) or the plate centre x in m.
+        ``plate_position`` is a named position (``"A"``-``"D"``) or the plate centre x in m;
+        ``dt`` is the time step in s (0 = automatic).
         """
         s = self
         if seed is not None:
@@ -278,13 +280,14 @@ class Scenario:
             s = replace(s, strength_reduction=float(strength_reduction))
         if plate_position is not None:
             s = replace(s, plate=_place_plate(s.plate, plate_position, "plate position"))
-        if duration is not None or frame_interval is not None:
+        if duration is not None or frame_interval is not None or dt is not None:
             s = replace(
                 s,
                 run=replace(
                     s.run,
                     duration=s.run.duration if duration is None else float(duration),
                     frame_interval=s.run.frame_interval if frame_interval is None else float(frame_interval),
+                    dt=s.run.dt if dt is None else float(dt),
                 ),
             )
         s.validate()
