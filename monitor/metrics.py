@@ -1,0 +1,173 @@
+"""Network metrics of one region's force-chain graph (paper eqs. 9-12) and their companions.
+
+Conventions (fixed; ``docs/monitor.md`` says why):
+
+* **nodes** are all grains of the region, including those with no edge (degree 0), so N is
+  the same from frame to frame under initial membership and eq. 9 is ``<k> = 2E / N``;
+* **clustering** is eq. 11 with ``C_i = 0`` for degree < 2 (igraph
+  ``transitivity_avglocal_undirected(mode="zero")``, networkx ``average_clustering``);
+* **avg_shortest_path** is eq. 12 over the *connected* pairs only -- the mean hop distance of
+  all pairs that a path joins, pooled over the components (igraph
+  ``average_path_length(unconn=True)``, Pajek's "average distance among reachable pairs",
+  which the paper used); NaN when no pair is connected. It can therefore drop when the
+  network splits into pieces, so beside it are published:
+* **components** (isolated grains count as components), **largest_component_share** (its
+  node count / N), **largest_component_avg_shortest_path** (that component's own eq. 12;
+  NaN below two nodes; of equal-sized largest components, the one holding the lowest node
+  index) and **efficiency**, the global efficiency
+  ``2 / (N (N - 1)) * sum_{i<j} 1 / d_ij`` with ``1/d = 0`` for disconnected pairs (Latora &
+  Marchiori; networkx ``global_efficiency``), which falls both when paths lengthen and when
+  the network splits.
+
+All path-based numbers come from one breadth-first pass per component (igraph's path-length
+histogram), so the whole set costs about one ``average_path_length`` call.
+
+Examples
+--------
+>>> import igraph as ig
+>>> m = graph_metrics(ig.Graph(n=4, edges=[(0, 1), (1, 2)]))   # a path plus a lone grain
+>>> m.avg_degree, m.avg_shortest_path, m.components
+(1.0, 1.3333333333333333, 2)
+>>> round(m.efficiency, 6)
+0.416667
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import igraph as ig
+import numpy as np
+
+_path_length_hist = ig.GraphBase.path_length_hist
+
+
+@dataclass(frozen=True)
+class NetworkMetrics:
+    """Metrics of one graph; see the module docstring for each convention."""
+
+    nodes: int
+    edges: int
+    avg_degree: float
+    clustering: float
+    avg_shortest_path: float
+    components: int
+    largest_component_share: float
+    largest_component_avg_shortest_path: float
+    efficiency: float
+
+    def to_dict(self) -> dict[str, float | int]:
+        return asdict(self)
+
+
+#: Metric names a detector can watch.
+METRIC_NAMES = ("avg_degree", "clustering", "avg_shortest_path", "components",
+                "largest_component_share", "largest_component_avg_shortest_path", "efficiency")
+
+
+def _hist(graph: ig.Graph) -> np.ndarray:
+    """``h[d]`` = number of unordered pairs at distance d (h[0] = 0), int64."""
+    data, _unconnected = _path_length_hist(graph, False)
+    return np.concatenate(([0], np.asarray(data, dtype=np.int64)))
+
+
+def _add(total: np.ndarray, h: np.ndarray) -> np.ndarray:
+    if len(h) > len(total):
+        total, h = h, total
+    total = total.copy()
+    total[:len(h)] += h
+    return total
+
+
+def _mean_distance(h: np.ndarray) -> float:
+    pairs = int(h.sum())
+    if pairs == 0:
+        return math.nan
+    # integer sums, one division: the same value whatever the order of components
+    return int(np.dot(np.arange(len(h), dtype=np.int64), h)) / pairs
+
+
+def graph_metrics(graph: ig.Graph) -> NetworkMetrics:
+    """All metrics of an undirected, simple igraph graph.
+
+    Parameters
+    ----------
+    graph : igraph.Graph
+        Nodes are the region's grains (isolated ones included), edges their links.
+    """
+    n = graph.vcount()
+    e = graph.ecount()
+    if n == 0:
+        return NetworkMetrics(0, 0, math.nan, math.nan, math.nan, 0, math.nan, math.nan, math.nan)
+    comps = graph.connected_components()
+    sizes = comps.sizes()
+    giant = int(np.argmax(sizes))
+    multi = [k for k, s in enumerate(sizes) if s >= 2]
+    if len(multi) <= 1:
+        # one non-trivial component (or none): the rest are lone grains with no pairs
+        pooled = _hist(graph) if multi else np.zeros(1, dtype=np.int64)
+        giant_hist = pooled
+    else:
+        pooled = np.zeros(1, dtype=np.int64)
+        giant_hist = pooled
+        for k in multi:
+            if sizes[k] == 2:
+                h = np.array([0, 1], dtype=np.int64)
+            else:
+                h = _hist(graph.induced_subgraph(comps[k], implementation="create_from_scratch"))
+            pooled = _add(pooled, h)
+            if k == giant:
+                giant_hist = h
+    d = np.arange(1, len(pooled), dtype=np.float64)
+    efficiency = float(np.sum(pooled[1:] / d)) / (n * (n - 1) / 2) if n > 1 else 0.0
+    return NetworkMetrics(
+        nodes=n,
+        edges=e,
+        avg_degree=2.0 * e / n,
+        clustering=float(graph.transitivity_avglocal_undirected(mode="zero")),
+        avg_shortest_path=_mean_distance(pooled),
+        components=len(sizes),
+        largest_component_share=sizes[giant] / n,
+        largest_component_avg_shortest_path=_mean_distance(giant_hist),
+        efficiency=efficiency,
+    )
+
+
+def networkx_metrics(n: int, edges) -> NetworkMetrics:
+    """The same metrics recomputed independently with networkx (tests and benchmarks).
+
+    Parameters
+    ----------
+    n : int
+        Number of nodes (0 .. n-1).
+    edges : iterable of (int, int)
+    """
+    import networkx as nx
+
+    g = nx.Graph()
+    g.add_nodes_from(range(n))
+    g.add_edges_from((int(a), int(b)) for a, b in edges)
+    if n == 0:
+        return NetworkMetrics(0, 0, math.nan, math.nan, math.nan, 0, math.nan, math.nan, math.nan)
+    # largest first; ties go to the component holding the lowest node, as igraph numbers them
+    comps = sorted(nx.connected_components(g), key=lambda c: (-len(c), min(c)))
+    total = pairs = 0.0
+    for c in comps:
+        if len(c) > 1:
+            p = len(c) * (len(c) - 1) / 2
+            total += nx.average_shortest_path_length(g.subgraph(c)) * p
+            pairs += p
+    big = comps[0]
+    return NetworkMetrics(
+        nodes=n,
+        edges=g.number_of_edges(),
+        avg_degree=sum(d for _, d in g.degree()) / n,
+        clustering=nx.average_clustering(g),
+        avg_shortest_path=total / pairs if pairs else math.nan,
+        components=len(comps),
+        largest_component_share=len(big) / n,
+        largest_component_avg_shortest_path=(
+            nx.average_shortest_path_length(g.subgraph(big)) if len(big) > 1 else math.nan),
+        efficiency=nx.global_efficiency(g),
+    )
