@@ -3,7 +3,7 @@
 The pile is made as the paper's EDEM model was (section 3.1, "natural accumulation"), in two
 stages, each cached on disk as an ``.npz`` (read with ``allow_pickle=False``):
 
-1. **bed** -- grains are dropped from a loose, jittered lattice (seeded by ``scenario.seed``
+1. **bed** -- grains rain in batches from loose, jittered lattices (seeded by ``scenario.seed``
    with numpy's ``default_rng``) into the box across its whole width and settle under gravity
    for ``packing.settle_time`` (or until at rest). The bed is filled a few grain layers higher
    than ``pile.height`` so the carved flat top is a cut through packed grains everywhere.
@@ -58,12 +58,18 @@ from .scenario import Scenario
 PACKING_FORMAT = 1
 
 #: Grain layers the bed is filled above ``pile.height`` before carving.
-BED_EXTRA_LAYERS = 3.0
+BED_EXTRA_LAYERS = 2.0
 #: Area fraction the settled bed is assumed to reach when choosing how many grains to drop
 #: (measured on settled beds of 3 mm grains: 0.85-0.87; the lower bound keeps the bed tall).
 BED_AREA_FRACTION_GUESS = 0.84
 #: Lattice spacing of the dropped grains, in diameters (loose: they must not touch).
 DROP_SPACING = 1.15
+#: At most this many batches of rain fill the bed.
+MAX_RAIN_BATCHES = 8
+#: A batch of rain counts as landed below this mean speed, m/s ...
+RAIN_REST_SPEED = 0.01
+#: ... or this long after the free-fall time from the top of the box, s.
+RAIN_SETTLE_EXTRA = 0.05
 #: Settling is checked for rest this often, s of simulated time.
 REST_CHECK_INTERVAL = 0.002
 #: Settling never stops before this much simulated time, s (lets the first impacts happen).
@@ -129,35 +135,40 @@ def boundary_mask(scenario: Scenario, x: np.ndarray, y: np.ndarray) -> np.ndarra
     return ((x - box.x_min) <= fb) | ((box.x_max - x) <= fb) | ((y - box.y_floor) <= fb)
 
 
-def drop_lattice(scenario: Scenario, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Loose starting positions of the bed's grains: a jittered square lattice above the floor.
+def drop_lattice(scenario: Scenario, rng: np.random.Generator, y_start: float,
+                 n_max: int) -> tuple[np.ndarray, np.ndarray]:
+    """Loose starting positions of one batch of rain: a jittered square lattice.
 
-    The lattice spacing is ``DROP_SPACING`` diameters and each grain is shifted at random by up
-    to half the free space, so no two grains touch; small random velocities (set by the caller)
-    and the fall break the lattice order. Enough rows are used that the settled bed reaches
-    ``BED_EXTRA_LAYERS`` layers above ``pile.height``.
+    Rows start at ``y_start`` and go up to the top of the box (grains never start outside the
+    model); the lattice spacing is ``DROP_SPACING`` diameters and each grain is shifted at random
+    by up to half the free space, so no two grains touch. The fall and small random velocities
+    (set by the caller) break the lattice order. At most ``n_max`` grains, lowest rows first.
+
+    Parameters
+    ----------
+    y_start : float, m
+        Lowest allowed grain bottom.
+    n_max : int
 
     Returns
     -------
-    positions : (N, 2) float64, m
-    radii : (N,) float64, m
+    positions : (n, 2) float64, m
+    radii : (n,) float64, m
     """
     p = scenario.pile
     d_max = p.particle_diameter * (1 + p.diameter_spread)
     s = DROP_SPACING * d_max
     n_cols = int((scenario.box.width - d_max) // s) + 1
-    bed_height = p.height + BED_EXTRA_LAYERS * p.particle_diameter
-    mean_area = math.pi * (p.particle_diameter / 2) ** 2 * (1 + p.diameter_spread**2 / 3)
-    n_target = scenario.box.width * bed_height * BED_AREA_FRACTION_GUESS / mean_area
-    n_rows = int(math.ceil(n_target / n_cols))
+    y_top = scenario.box.y_floor + scenario.box.height
+    n_rows = max(0, int((y_top - y_start - d_max) // s) + 1)
     ix, iy = np.meshgrid(np.arange(n_cols), np.arange(n_rows))
     x0 = scenario.box.x_min + d_max / 2 + (scenario.box.width - d_max - (n_cols - 1) * s) / 2
-    x = x0 + ix.ravel() * s
-    y = scenario.box.y_floor + d_max / 2 + iy.ravel() * s
+    x = (x0 + ix.ravel() * s)[:n_max]
+    y = (y_start + d_max / 2 + iy.ravel() * s)[:n_max]
     n = x.size
     jitter = (s - d_max) / 2
     x = x + rng.uniform(-jitter, jitter, n)
-    y = y + rng.uniform(0.0, 2 * jitter, n)
+    y = y + rng.uniform(0.0, jitter, n)
     x = np.clip(x, scenario.box.x_min + d_max / 2, scenario.box.x_max - d_max / 2)
     d = p.particle_diameter * (1 + p.diameter_spread * rng.uniform(-1.0, 1.0, n))
     return np.column_stack([x, y]), d / 2
@@ -338,21 +349,57 @@ def settle(engine, t_limit: float, rest_speed: float, stage: str,
 
 
 def build_bed(scenario: Scenario, progress: PackProgress | None = None) -> PackedPile:
-    """Stage 1: grains dropped across the whole box, settled under gravity (unbonded)."""
+    """Stage 1: rain grains across the whole box in batches and let them settle (unbonded).
+
+    Each batch fills the box from just above the settled grains to the top of the box, falls
+    and settles until nearly at rest; batches go on until the lowest column of the bed is
+    ``BED_EXTRA_LAYERS`` grains above ``pile.height`` (the last batch is sized from the area
+    fraction reached so far, so little is wasted). The final settling lasts
+    ``packing.settle_time`` or until the mean speed is below ``packing.rest_speed``.
+    """
     from .engine import Engine
 
     s = packing_scenario(scenario)
     wall0 = time.perf_counter()
     rng = np.random.default_rng(s.seed)
-    pos, radii = drop_lattice(s, rng)
-    # small random velocities break the lattice symmetry during the fall
-    vel = rng.normal(0.0, 0.01, pos.shape)
-    engine = Engine(s, pos, radii, velocities=vel)
-    simulated, mean, at_rest = settle(engine, s.packing.settle_time, s.packing.rest_speed, "settle", progress)
+    d = s.pile.particle_diameter
+    target = s.pile_top_y + BED_EXTRA_LAYERS * d
+    grain_area = math.pi * (d / 2) ** 2 * (1 + s.pile.diameter_spread**2 / 3)
+    pos = np.zeros((0, 2))
+    vel = np.zeros((0, 2))
+    omega = np.zeros(0)
+    radii = np.zeros(0)
+    lowest = s.box.y_floor
+    simulated = 0.0
+    for batch in range(MAX_RAIN_BATCHES):
+        filled = (lowest - s.box.y_floor) * s.box.width
+        fraction = radii.size * grain_area / filled if filled > 0 else BED_AREA_FRACTION_GUESS
+        need = int(math.ceil(1.05 * (target - lowest) * s.box.width * fraction / grain_area))
+        y_start = float((pos[:, 1] + radii).max()) + 0.2 * d if radii.size else s.box.y_floor
+        new_pos, new_r = drop_lattice(s, rng, y_start, need)
+        if new_r.size == 0:
+            raise PackingError(f"pile.height_mm = {s.pile.height * 1e3:g}: the box is too low to rain enough "
+                               f"grains for it; lower the pile")
+        pos = np.vstack([pos, new_pos])
+        radii = np.concatenate([radii, new_r])
+        # small random velocities break the lattice symmetry during the fall
+        vel = np.vstack([vel, rng.normal(0.0, 0.01, new_pos.shape)])
+        omega = np.concatenate([omega, np.zeros(new_r.size)])
+        engine = Engine(s, pos, radii, velocities=vel, omega=omega, t=simulated)
+        fall = math.sqrt(2 * max(s.box.y_floor + s.box.height - y_start, d) / max(s.run.gravity, 1e-9))
+        dt_sim, mean, at_rest = settle(engine, fall + RAIN_SETTLE_EXTRA, RAIN_REST_SPEED, f"rain {batch + 1}", progress)
+        simulated += dt_sim
+        p = engine.particles()
+        pos, vel, omega, radii = np.column_stack([p.x, p.y]), np.column_stack([p.vx, p.vy]), p.omega, p.radius
+        lowest = _lowest_column_top(s, p.x, p.y, p.radius)
+        if lowest >= target:
+            break
+    dt_sim, mean, at_rest = settle(engine, s.packing.settle_time, s.packing.rest_speed, "settle", progress)
+    simulated += dt_sim
     p = engine.particles()
     facts = {"stage": "bed", "particles": len(p), "settle_time_s": simulated, "mean_speed_m_s": mean,
              "at_rest": bool(at_rest), "dt_s": engine.dt, "wall_s": time.perf_counter() - wall0,
-             "bed_top_min_m": _lowest_column_top(s, p.x, p.y, p.radius)}
+             "rain_batches": batch + 1, "bed_top_min_m": _lowest_column_top(s, p.x, p.y, p.radius)}
     return PackedPile(state=engine.state(), key=pile_key(scenario, "bed"), facts=facts)
 
 
