@@ -7,7 +7,8 @@ so the default layout is derived from the scenario geometry (SI, origin at the b
 * ``H`` is the pile height, ``y_top`` its flat top, ``x_c`` the crest;
 * the upper third (``y >= y_top - H/3``) is split at ``x_c - H/4``:
   **I** is the flat top from the left wall to there (the plates' loading strip), and
-  **II** is the slope top from there over the crest and E down the upper face;
+  **II** is the slope top from there over the crest and E down the upper face (II reaches
+  at least 8 grain diameters left of the crest, for small piles);
 * the middle third (``y_top - 2H/3 <= y < y_top - H/3``) is split at the crest's vertical:
   **IV** the core on the left, **III** the middle of the slope face on the right;
 * **V** is the lower third: the base and the toe, wall to wall.
@@ -32,7 +33,7 @@ User regions come from a TOML file of polygons in mm::
 Examples
 --------
 >>> from sim.scenario import load_scenario
->>> layout = default_regions(load_scenario("quick"))
+>>> layout = default_regions(load_scenario("paper"))
 >>> [r.name for r in layout.regions]
 ['I', 'II', 'III', 'IV', 'V']
 >>> layout.regions[1].contains([-0.040], [0.049]).tolist()   # the crest is in II
@@ -123,7 +124,7 @@ def _rect(x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
 
 
 def default_regions(scenario: Scenario, top_depth: float = 1 / 3,
-                    crest_half_width: float = 1 / 4) -> RegionLayout:
+                    crest_half_width: float = 1 / 4, min_grains: float = 8.0) -> RegionLayout:
     """The default five-region layout I-V of the module docstring.
 
     Parameters
@@ -134,6 +135,9 @@ def default_regions(scenario: Scenario, top_depth: float = 1 / 3,
         the pile height.
     crest_half_width : float
         How far II reaches left of the crest, as a fraction of the pile height.
+    min_grains : float
+        Floor of II's reach left of the crest, in grain diameters, so that a small pile still
+        has a few dozen grains in II (network averages over a handful of grains are noise).
     """
     if not 0 < top_depth < 0.5:
         raise ValueError(f"top_depth must be in (0, 0.5), got {top_depth!r}")
@@ -148,7 +152,8 @@ def default_regions(scenario: Scenario, top_depth: float = 1 / 3,
     y_lo, y_hi = box.y_floor - pad, box.y_floor + box.height + pad
     y1 = scenario.pile_top_y - top_depth * h
     y2 = scenario.pile_top_y - 2 * top_depth * h
-    x_split = max(box.x_min, pile.crest_x - crest_half_width * h)
+    reach = max(crest_half_width * h, min_grains * pile.particle_diameter)
+    x_split = max(box.x_min, pile.crest_x - reach)
     xc = pile.crest_x
     regions = (
         Region("I", _rect(x_lo, x_split, y1, y_hi)),

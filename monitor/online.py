@@ -1,0 +1,503 @@
+"""The online loop: log records in, per-region metrics and alarm events out.
+
+:class:`Monitor` is the whole computation and is deterministic: the same records give the same
+events to the last digit, whether they come from a file being written (live), a finished log,
+a pipe, or replay. :func:`run` drives a monitor over any iterable of records and hands every
+event to the sinks; it adds only lag reports, which depend on the wall clock and so are kept
+out of the metrics, alarms and summary.
+
+Per frame the monitor extracts the edges once (the edge rule), splits them by region
+(membership by first-frame position unless asked otherwise), recomputes the metrics of the
+regions whose node or edge set changed (the others keep their values, flagged
+``recomputed=False``) and feeds the watched metric(s) to their detectors.
+
+Examples
+--------
+>>> from sim.scenario import load_scenario
+>>> from monitor.synthetic import crack_run
+>>> s = load_scenario("paper")
+>>> mon = Monitor(s)
+>>> events = [e for r in crack_run(s, frames=100, crack_frame=60) for e in mon.process(r)]
+>>> [(a.region, a.alarm.onset_index) for a in events if a.type == "alarm"]
+[('II', 60)]
+>>> mon.summary().alarm_time_s, mon.summary().e_peak_time_s
+(0.06, 0.065)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol, TextIO
+
+import igraph as ig
+import numpy as np
+
+from sim.frame import BondBreak, BondCount, Frame, ProbeSample, RunEnd
+from sim.scenario import Scenario
+
+from .detectors import Alarm, Detector, JumpDetector
+from .metrics import METRIC_NAMES, NetworkMetrics, graph_metrics
+from .network import DEFAULT_EDGE_RULE, EdgeRule, make_edge_rule, pair_keys
+from .regions import Membership, RegionLayout, default_regions
+
+
+class MonitorError(ValueError):
+    """The record stream or a monitor setting is invalid (one line saying which)."""
+
+
+# --- events --------------------------------------------------------------------------------
+
+
+def _finite_or_none(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+@dataclass(frozen=True)
+class MetricsEvent:
+    """Metrics of one region at one frame (``recomputed`` is False when the network was unchanged)."""
+
+    t: float
+    frame: int
+    region: str
+    metrics: NetworkMetrics
+    recomputed: bool
+    type: str = field(default="metrics", init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": self.type, "t": self.t, "frame": self.frame, "region": self.region,
+                **self.metrics.to_dict(), "recomputed": self.recomputed}
+
+
+@dataclass(frozen=True)
+class AlarmEvent:
+    """A detector fired on ``metric`` of ``region``."""
+
+    region: str
+    metric: str
+    alarm: Alarm
+    type: str = field(default="alarm", init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        a = self.alarm
+        return {"type": self.type, "onset_time_s": a.onset_time, "detected_time_s": a.detected_time,
+                "delay_s": a.delay, "region": self.region, "metric": self.metric,
+                "before": a.before, "after": a.after, "direction": a.direction,
+                "onset_frame": a.onset_index, "detected_frame": a.detected_index}
+
+
+@dataclass(frozen=True)
+class LagEvent:
+    """The monitor is behind the simulator by ``frames`` frames and ``seconds`` of wall time."""
+
+    t: float
+    frame: int
+    frames: int
+    seconds: float
+    type: str = field(default="lag", init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": self.type, "t": self.t, "frame": self.frame, "frames": self.frames,
+                "seconds": self.seconds}
+
+
+@dataclass(frozen=True)
+class Summary:
+    """End of a monitored run.
+
+    ``alarm_time_s`` is the onset of the first alarm on the alarm region's watched metric
+    (the paper compares the start of the jump with the E velocity peak), ``e_peak_time_s``
+    the time of the E probe's most negative ``vy``; ``alarm_minus_peak_s`` their difference.
+    """
+
+    frames: int
+    alarm_time_s: float | None
+    alarm_detected_time_s: float | None
+    alarm_region: str
+    alarm_metric: str
+    alarm_before: float | None
+    alarm_after: float | None
+    e_peak_time_s: float | None
+    e_peak_vy_m_s: float | None
+    alarm_minus_peak_s: float | None
+    bonds_broken: int
+    t_end_s: float | None
+    status: str
+    edge_rule: str
+    alarms: tuple[dict[str, Any], ...] = ()
+    type: str = field(default="summary", init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["alarms"] = list(self.alarms)
+        return {"type": d.pop("type"), **d}
+
+
+Event = MetricsEvent | AlarmEvent | LagEvent | Summary
+
+
+# --- the monitor ---------------------------------------------------------------------------
+
+
+@dataclass
+class _RegionState:
+    name: str
+    keys: np.ndarray | None = None
+    members: np.ndarray | None = None
+    metrics: NetworkMetrics | None = None
+
+
+class Monitor:
+    """Turns records into metrics and alarm events.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Geometry for the default regions (use ``Scenario.from_dict(log.scenario)``).
+    edge_rule : str or EdgeRule
+        Name (see :mod:`monitor.network`) or a fresh rule object; default ``"persistent"``.
+    regions : RegionLayout, optional
+        Default :func:`monitor.regions.default_regions` of the scenario.
+    membership : {"initial", "current"}
+    watch : sequence of (region, metric), optional
+        What the detectors watch; default the layout's alarm region's ``avg_shortest_path``.
+        The first entry is the summary's alarm.
+    detector_factory : callable returning a Detector
+        Called once per watched series; default :class:`JumpDetector` with its defaults.
+    """
+
+    def __init__(self, scenario: Scenario, edge_rule: str | EdgeRule = DEFAULT_EDGE_RULE,
+                 regions: RegionLayout | None = None, membership: str = "initial",
+                 watch: Iterable[tuple[str, str]] | None = None,
+                 detector_factory: Callable[[], Detector] = JumpDetector):
+        self.scenario = scenario
+        self.edge_rule = make_edge_rule(edge_rule) if isinstance(edge_rule, str) else edge_rule
+        self.layout = regions if regions is not None else default_regions(scenario)
+        self.membership = Membership(self.layout, membership)
+        self.watch = tuple(watch) if watch is not None else ((self.layout.alarm_region, "avg_shortest_path"),)
+        if not self.watch:
+            raise MonitorError("watch needs at least one (region, metric)")
+        for region, metric in self.watch:
+            if region not in self.layout.names:
+                raise MonitorError(f"watched region {region!r} is not one of {list(self.layout.names)}")
+            if metric not in METRIC_NAMES:
+                raise MonitorError(f"watched metric {metric!r} is not one of {list(METRIC_NAMES)}")
+        self.detectors = {w: detector_factory() for w in self.watch}
+        self._regions = [_RegionState(r.name) for r in self.layout.regions]
+        self._frames = 0
+        self._last_index: int | None = None
+        self._last_t: float | None = None
+        self._e_peak: tuple[float, float] | None = None  # (vy, t)
+        self._breaks = 0
+        self._broken_count: int | None = None
+        self._status = "incomplete"
+        self._alarms: list[AlarmEvent] = []
+
+    @property
+    def frames(self) -> int:
+        """Frames processed so far."""
+        return self._frames
+
+    @property
+    def alarms(self) -> tuple[AlarmEvent, ...]:
+        return tuple(self._alarms)
+
+    def process(self, record) -> list[Event]:
+        """Consume one record; return the events it caused (metrics of every region for a frame,
+        alarms when a detector fires)."""
+        if isinstance(record, Frame):
+            return self._frame(record)
+        if isinstance(record, ProbeSample):
+            # the strongest downward velocity; the first one on ties
+            if math.isfinite(record.vy) and (self._e_peak is None or record.vy < self._e_peak[0]):
+                self._e_peak = (record.vy, record.t)
+        elif isinstance(record, BondBreak):
+            self._breaks += 1
+        elif isinstance(record, BondCount):
+            self._broken_count = record.broken_tension + record.broken_shear
+        elif isinstance(record, RunEnd):
+            self._status = record.status
+        return []
+
+    def _frame(self, frame: Frame) -> list[Event]:
+        if self._last_index is not None and (frame.index <= self._last_index or frame.t <= self._last_t):
+            raise MonitorError(f"frame {frame.index} (t = {frame.t} s) does not follow frame "
+                               f"{self._last_index} (t = {self._last_t} s): frames must not repeat")
+        self._last_index, self._last_t = frame.index, frame.t
+        self._frames += 1
+        p, c = frame.particles, frame.contacts
+        masks = self.membership.masks(p.id, p.x, p.y)
+        keys = self.edge_rule.edge_keys(c)
+        ei = (keys >> np.int64(32)).astype(np.intp)
+        ej = (keys & np.int64(0xFFFFFFFF)).astype(np.intp)
+        if len(keys) and max(ei.max(), ej.max()) >= masks.shape[1]:
+            raise MonitorError(f"frame {frame.index}: a contact names particle id "
+                               f"{int(max(ei.max(), ej.max()))}, which the frame does not have")
+        events: list[Event] = []
+        values: dict[tuple[str, str], float] = {}
+        for state, mask in zip(self._regions, masks):
+            inside = mask[ei] & mask[ej]
+            rkeys = keys[inside]
+            members = np.flatnonzero(mask) if self.membership.mode == "current" or state.members is None \
+                else state.members
+            unchanged = (state.keys is not None and np.array_equal(rkeys, state.keys)
+                         and np.array_equal(members, state.members))
+            if not unchanged:
+                local = np.full(mask.shape[0], -1, dtype=np.int64)
+                local[members] = np.arange(len(members))
+                edges = np.column_stack((local[ei[inside]], local[ej[inside]]))
+                state.metrics = graph_metrics(ig.Graph(n=len(members), edges=edges.tolist()))
+                state.keys, state.members = rkeys, members
+            events.append(MetricsEvent(frame.t, frame.index, state.name, state.metrics, not unchanged))
+            for w in self.watch:
+                if w[0] == state.name:
+                    values[w] = getattr(state.metrics, w[1])
+        for w, det in self.detectors.items():
+            had = det.alarm
+            det.update(frame.t, values[w])
+            if had is None and det.alarm is not None:
+                event = AlarmEvent(w[0], w[1], det.alarm)
+                self._alarms.append(event)
+                events.append(event)
+        return events
+
+    def summary(self) -> Summary:
+        """The run so far in one record (call at the end)."""
+        region, metric = self.watch[0]
+        alarm = self.detectors[self.watch[0]].alarm
+        peak_vy, peak_t = self._e_peak if self._e_peak is not None else (None, None)
+        onset = alarm.onset_time if alarm else None
+        return Summary(
+            frames=self._frames,
+            alarm_time_s=onset,
+            alarm_detected_time_s=alarm.detected_time if alarm else None,
+            alarm_region=region, alarm_metric=metric,
+            alarm_before=alarm.before if alarm else None,
+            alarm_after=alarm.after if alarm else None,
+            e_peak_time_s=peak_t, e_peak_vy_m_s=peak_vy,
+            alarm_minus_peak_s=(onset - peak_t) if (onset is not None and peak_t is not None) else None,
+            bonds_broken=self._broken_count if self._broken_count is not None else self._breaks,
+            t_end_s=self._last_t, status=self._status, edge_rule=self.edge_rule.name,
+            alarms=tuple(a.to_dict() for a in self._alarms))
+
+
+# --- sinks ---------------------------------------------------------------------------------
+
+
+class Sink(Protocol):
+    def write(self, event: Event) -> None: ...
+    def close(self) -> None: ...
+
+
+def _fmt(v: float, spec: str = ".4g") -> str:
+    return "nan" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def alarm_line(event: AlarmEvent) -> str:
+    """The human alarm line: time, region, metric before and after, delay."""
+    a = event.alarm
+    return (f"ALARM t={a.detected_time:.4f} s  region {event.region}  {event.metric} "
+            f"{_fmt(a.before)} -> {_fmt(a.after)} ({a.direction})  onset {a.onset_time:.4f} s  "
+            f"delay {a.delay * 1e3:.1f} ms")
+
+
+def summary_lines(s: Summary) -> list[str]:
+    def t(v):
+        return "none" if v is None else f"{v:.4f} s"
+    lines = [f"summary: {s.frames} frames, status {s.status}, edge rule {s.edge_rule}",
+             f"  alarm ({s.alarm_region} {s.alarm_metric}) onset {t(s.alarm_time_s)}, "
+             f"detected {t(s.alarm_detected_time_s)}",
+             f"  E velocity peak {t(s.e_peak_time_s)}"
+             + ("" if s.e_peak_vy_m_s is None else f" (vy = {s.e_peak_vy_m_s * 1e3:.2f} mm/s)"),
+             f"  alarm - peak {t(s.alarm_minus_peak_s)}, bonds broken {s.bonds_broken}"]
+    return lines
+
+
+class TextSink:
+    """Human lines: the watched region's metrics every ``every`` frames, alarms, lag, summary."""
+
+    def __init__(self, stream: TextIO | None = None, region: str | None = "II", every: int = 1):
+        if every < 1:
+            raise ValueError(f"every must be >= 1, got {every!r}")
+        self.stream = stream if stream is not None else sys.stdout
+        self.region, self.every = region, every
+
+    def _print(self, line: str) -> None:
+        print(line, file=self.stream, flush=True)
+
+    def write(self, event: Event) -> None:
+        if isinstance(event, MetricsEvent):
+            if (self.region is None or event.region == self.region) and event.frame % self.every == 0:
+                m = event.metrics
+                self._print(f"t={event.t:.4f} s  {event.region:>4}  <k>={_fmt(m.avg_degree)}  "
+                            f"C={_fmt(m.clustering)}  L={_fmt(m.avg_shortest_path)}  "
+                            f"comps={m.components}  E={_fmt(m.efficiency)}")
+        elif isinstance(event, AlarmEvent):
+            self._print(alarm_line(event))
+        elif isinstance(event, LagEvent):
+            self._print(f"lag: monitor {event.frames} frames / {event.seconds:.3f} s behind "
+                        f"the simulator at t={event.t:.4f} s")
+        elif isinstance(event, Summary):
+            for line in summary_lines(event):
+                self._print(line)
+
+    def close(self) -> None:
+        self.stream.flush()
+
+
+class JsonLinesSink:
+    """One JSON object per event (``type`` = metrics, alarm, lag, summary); NaN -> null."""
+
+    def __init__(self, stream: TextIO | None = None):
+        self.stream = stream if stream is not None else sys.stdout
+
+    def write(self, event: Event) -> None:
+        d = {k: _finite_or_none(v) for k, v in event.to_dict().items()}
+        self.stream.write(json.dumps(d, allow_nan=False) + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.stream.flush()
+
+
+class ParquetSink:
+    """All metrics events as one Parquet table (one row per region per frame); the alarms and
+    the summary go into the table's metadata as JSON."""
+
+    def __init__(self, path):
+        self.path = path
+        self.rows: list[dict[str, Any]] = []
+        self.meta: dict[str, Any] = {"alarms": []}
+
+    def write(self, event: Event) -> None:
+        if isinstance(event, MetricsEvent):
+            d = event.to_dict()
+            d.pop("type")
+            self.rows.append(d)
+        elif isinstance(event, AlarmEvent):
+            self.meta["alarms"].append({k: _finite_or_none(v) for k, v in event.to_dict().items()})
+        elif isinstance(event, Summary):
+            self.meta["summary"] = {k: _finite_or_none(v) for k, v in event.to_dict().items()}
+
+    def close(self) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = metrics_table(self.rows)
+        table = table.replace_schema_metadata({"slopewatch.monitor": json.dumps(self.meta)})
+        pq.write_table(table, self.path)
+
+
+def metrics_table(rows: list[dict[str, Any]]):
+    """A pyarrow table of metrics rows (columns fixed even when there are no rows)."""
+    import pyarrow as pa
+
+    ints = {"frame", "nodes", "edges", "components"}
+    cols = ["t", "frame", "region", *NetworkMetrics.__dataclass_fields__, "recomputed"]
+    types = {c: pa.int64() if c in ints else pa.float64() for c in cols}
+    types["region"], types["recomputed"] = pa.string(), pa.bool_()
+    return pa.table({c: pa.array([r[c] for r in rows], type=types[c]) for c in cols})
+
+
+_METRICS_SCHEMA = {"type": "object", "properties": {
+    "t": {"type": "number"}, "frame": {"type": "integer"}, "region": {"type": "string"},
+    **{k: {"type": ["number", "null"]} for k in NetworkMetrics.__dataclass_fields__}}}
+_ALARM_SCHEMA = {"type": "object", "properties": {
+    k: {"type": ["number", "string", "null"]} for k in
+    ("onset_time_s", "detected_time_s", "delay_s", "region", "metric", "before", "after", "direction")}}
+_SUMMARY_SCHEMA = {"type": "object"}
+
+
+class McapSink:
+    """Metrics per region on ``/monitor/metrics/<region>``, alarms on ``/monitor/alarm`` and the
+    summary on ``/monitor/summary``, as JSON MCAP channels (message time = simulated time)."""
+
+    def __init__(self, path):
+        from sim.log import McapJsonWriter
+
+        self.writer = McapJsonWriter(path)
+        self._t = 0.0
+
+    def write(self, event: Event) -> None:
+        d = {k: _finite_or_none(v) for k, v in event.to_dict().items()}
+        if isinstance(event, MetricsEvent):
+            self._t = event.t
+            self.writer.write(f"/monitor/metrics/{event.region}", event.t, d, _METRICS_SCHEMA)
+        elif isinstance(event, AlarmEvent):
+            self.writer.write("/monitor/alarm", event.alarm.detected_time, d, _ALARM_SCHEMA)
+        elif isinstance(event, Summary):
+            self.writer.write("/monitor/summary", self._t, d, _SUMMARY_SCHEMA)
+
+    def close(self) -> None:
+        close = getattr(self.writer, "close", None) or getattr(self.writer, "finish", None)
+        if close is not None:
+            close()
+
+
+# --- the loop ------------------------------------------------------------------------------
+
+
+class LagMeter:
+    """Says when the monitor falls behind a live writer, from each frame's wall-clock write time.
+
+    ``written_at(record)`` returns the wall time (``time.time()`` s) the writer flushed the
+    record, or None when unknown; a frame processed more than ``tolerance`` seconds after it
+    was written is lag. The frames behind are estimated from the writer's frame rate.
+    """
+
+    def __init__(self, written_at: Callable[[Any], float | None], tolerance: float = 0.25,
+                 clock: Callable[[], float] = time.time):
+        self.written_at, self.tolerance, self.clock = written_at, tolerance, clock
+        self._writes: list[float] = []
+        self.max_seconds = 0.0
+        self._reported = False
+
+    def check(self, frame: Frame) -> LagEvent | None:
+        w = self.written_at(frame)
+        if w is None:
+            return None
+        self._writes.append(w)
+        lag = self.clock() - w
+        self.max_seconds = max(self.max_seconds, lag)
+        behind = lag > self.tolerance
+        if behind and not self._reported:
+            self._reported = True
+            recent = self._writes[-50:]
+            rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
+            return LagEvent(frame.t, frame.index, int(round(lag * rate)), lag)
+        if not behind:
+            self._reported = False  # caught up: report again next time it falls behind
+        return None
+
+
+def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
+        lag: LagMeter | None = None) -> Summary:
+    """Feed every record to the monitor, every event to every sink; return the summary.
+
+    The summary is written to the sinks and the sinks are closed at the end, also when the
+    records end early (a crashed or truncated log) or a sink fails.
+    """
+    sinks = list(sinks)
+    try:
+        for record in records:
+            events = monitor.process(record)
+            if lag is not None and isinstance(record, Frame):
+                late = lag.check(record)
+                if late is not None:
+                    events.append(late)
+            for event in events:
+                for sink in sinks:
+                    sink.write(event)
+        summary = monitor.summary()
+        for sink in sinks:
+            sink.write(summary)
+        return summary
+    finally:
+        for sink in sinks:
+            sink.close()

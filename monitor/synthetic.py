@@ -1,0 +1,149 @@
+"""Synthetic frames for tests and benchmarks: a dense hexagonal pile and a staged "crack".
+
+Not physics: a stand-in with the right size and topology (the paper's 1637 grains and about
+3500 contacts) so the monitor can be tested and timed without the simulator. The lattice is
+packed into the scenario's pile outline (flat top, then the slope face) with its spacing
+chosen so that ``n_particles`` grains fit; a random subset of the lattice neighbours carries
+forces, as in a real pile where only part of the touching pairs are loaded.
+
+Examples
+--------
+>>> from sim.scenario import load_scenario
+>>> f = hex_pile_frame(load_scenario("paper"), seed=0)
+>>> len(f.particles), 3300 < len(f.contacts) < 3700
+(1637, True)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import numpy as np
+
+from sim.frame import Contacts, Frame, Particles, ProbeSample, RunEnd
+from sim.scenario import Scenario
+
+
+def _lattice(scenario: Scenario, spacing: float) -> np.ndarray:
+    box, r = scenario.box, spacing / 2
+    row_h = spacing * math.sqrt(3) / 2
+    pts = []
+    y = box.y_floor + r
+    row = 0
+    while y <= scenario.pile_top_y - r + 1e-12:
+        x = box.x_min + r + (r if row % 2 else 0.0)
+        while x <= box.x_max - r:
+            if y <= scenario.surface_y(x) - r + 1e-12:
+                pts.append((x, y))
+            x += spacing
+        y += row_h
+        row += 1
+    return np.array(pts, dtype=np.float64).reshape(-1, 2)
+
+
+def hex_pile_positions(scenario: Scenario, n_particles: int = 1637) -> tuple[np.ndarray, float]:
+    """Hexagonal lattice sites inside the pile outline, lowest first: ``((n, 2) m, spacing m)``.
+
+    The spacing is the largest (searched in 0.1 % steps from the grain diameter down) at which
+    at least ``n_particles`` sites fit; the highest surplus sites are dropped.
+    """
+    spacing = scenario.pile.particle_diameter
+    for _ in range(2000):
+        pts = _lattice(scenario, spacing)
+        if len(pts) >= n_particles:
+            order = np.lexsort((pts[:, 0], pts[:, 1]))
+            return pts[order[:n_particles]], spacing
+        spacing *= 0.999
+    raise ValueError(f"cannot fit {n_particles} grains into the pile outline")
+
+
+def lattice_pairs(xy: np.ndarray, spacing: float) -> np.ndarray:
+    """Neighbour pairs ``i < j`` within 1.01 spacing, ``(M, 2)`` int64 (grid hashing)."""
+    cell = np.floor(xy / spacing).astype(np.int64)
+    buckets: dict[tuple[int, int], list[int]] = {}
+    for k, (cx, cy) in enumerate(cell):
+        buckets.setdefault((int(cx), int(cy)), []).append(k)
+    out = []
+    lim = (1.01 * spacing) ** 2
+    for k, (cx, cy) in enumerate(cell):
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for m in buckets.get((int(cx) + dx, int(cy) + dy), ()):
+                    if m > k and np.sum((xy[m] - xy[k]) ** 2) <= lim:
+                        out.append((k, m))
+    return np.array(sorted(out), dtype=np.int64).reshape(-1, 2)
+
+
+def crosses(xy: np.ndarray, pairs: np.ndarray, a: tuple[float, float], b: tuple[float, float]) -> np.ndarray:
+    """Which pair segments cross the segment a-b, ``(M,)`` bool (proper intersection)."""
+    p, q = xy[pairs[:, 0]], xy[pairs[:, 1]]
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+
+    def orient(u, v, w):
+        return np.sign((v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1])
+                       - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0]))
+
+    return ((orient(p, q, a) != orient(p, q, b)) & (orient(a, b, p) != orient(a, b, q)))
+
+
+def hex_pile_frame(scenario: Scenario, n_particles: int = 1637, contacts: int = 3487,
+                   seed: int = 0, index: int = 0, t: float = 0.0) -> Frame:
+    """One synthetic frame: ``n_particles`` grains on the lattice, ``contacts`` loaded pairs.
+
+    Normal forces are exponential (mean 1 N, compressive); a third of the pairs are bonded
+    and of those half are in tension (``fn < 0``).
+    """
+    xy, spacing = hex_pile_positions(scenario, n_particles)
+    pairs = lattice_pairs(xy, spacing)
+    rng = np.random.default_rng(seed)
+    keep = np.sort(rng.choice(len(pairs), size=min(contacts, len(pairs)), replace=False))
+    return _frame(xy, pairs[keep], rng, scenario.pile.particle_diameter / 2, index, t)
+
+
+def _frame(xy, pairs, rng, radius, index, t) -> Frame:
+    n, m = len(xy), len(pairs)
+    fn_c = rng.exponential(1.0, m)
+    bonded = (rng.random(m) < 1 / 3).astype(np.uint8)
+    fn_b = np.where(bonded == 1, rng.normal(0.0, 1.0, m), 0.0)
+    fn_b = np.where((bonded == 1) & (fn_b < 0), fn_b - fn_c, fn_b)  # tension wins where negative
+    particles = Particles.from_arrays(id=np.arange(n), x=xy[:, 0], y=xy[:, 1], vx=np.zeros(n),
+                                      vy=np.zeros(n), omega=np.zeros(n), radius=np.full(n, radius))
+    contacts_ = Contacts.from_arrays(i=pairs[:, 0], j=pairs[:, 1], fn=fn_c + fn_b, fn_contact=fn_c,
+                                     fn_bond=fn_b, ft=np.abs(rng.normal(0, 0.3, m)), bonded=bonded)
+    return Frame(index=index, t=t, particles=particles, contacts=contacts_)
+
+
+def crack_run(scenario: Scenario, frames: int = 120, crack_frame: int = 80, flicker: float = 0.02,
+              n_particles: int = 1637, contacts: int = 3487, seed: int = 0,
+              frame_interval: float = 0.001) -> Iterator:
+    """A synthetic record stream with a crack opening below the crest at ``crack_frame``.
+
+    Each frame loses a random ``flicker`` fraction of its pairs for that frame only (debris
+    making and breaking contacts); from ``crack_frame`` on, every pair crossing a segment from
+    the flat top just left of the crest down at 63 degrees (about 25 mm long, so it ends inside
+    region II and paths must go round it) is gone. A :class:`ProbeSample` per frame has its most
+    negative ``vy`` at ``crack_frame + 5``. Ends with :class:`RunEnd`.
+
+    Yields
+    ------
+    Frame, ProbeSample and finally RunEnd records, in write order.
+    """
+    xy, spacing = hex_pile_positions(scenario, n_particles)
+    pairs = lattice_pairs(xy, spacing)
+    rng = np.random.default_rng(seed)
+    pairs = pairs[np.sort(rng.choice(len(pairs), size=min(contacts, len(pairs)), replace=False))]
+    x0 = scenario.pile.crest_x - 0.010
+    y0 = scenario.pile_top_y + spacing
+    length = 0.028
+    ang = math.radians(63.0)
+    cut = crosses(xy, pairs, (x0, y0), (x0 + length * math.cos(ang), y0 - length * math.sin(ang)))
+    for k in range(frames):
+        t = k * frame_interval
+        alive = rng.random(len(pairs)) >= flicker
+        if k >= crack_frame:
+            alive &= ~cut
+        yield _frame(xy, pairs[alive], rng, scenario.pile.particle_diameter / 2, k, t)
+        vy = -0.05 if k == crack_frame + 5 else -0.001 * rng.random()
+        yield ProbeSample(t=t, vx=0.0, vy=vy, n=10)
+    yield RunEnd(t=(frames - 1) * frame_interval, frames=frames, status="finished")

@@ -1,0 +1,96 @@
+"""igraph metrics equal an independent networkx recomputation (the documented conventions)."""
+
+import math
+
+import igraph as ig
+import numpy as np
+import pytest
+
+from monitor.metrics import graph_metrics, networkx_metrics
+from monitor.network import make_edge_rule
+from monitor.regions import default_regions
+from monitor.synthetic import hex_pile_frame
+from sim.scenario import load_scenario
+
+
+def assert_same(a, b):
+    # networkx sums ~1e5 float terms one by one, igraph-side sums are exact integer counts, so
+    # the float sums (efficiency) agree to round-off only
+    for name, va in a.to_dict().items():
+        vb = getattr(b, name)
+        if isinstance(va, float) and math.isnan(va):
+            assert math.isnan(vb), name
+        else:
+            assert va == pytest.approx(vb, rel=1e-10, abs=1e-15), name
+
+
+def random_edges(rng, n, p):
+    iu, ju = np.triu_indices(n, 1)
+    keep = rng.random(len(iu)) < p
+    return list(zip(iu[keep].tolist(), ju[keep].tolist()))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_graphs_equal_networkx(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 60))
+    p = float(rng.choice([0.01, 0.03, 0.08, 0.3]))   # from dust to well connected
+    edges = random_edges(rng, n, p)
+    assert_same(graph_metrics(ig.Graph(n=n, edges=edges)), networkx_metrics(n, edges))
+
+
+@pytest.mark.parametrize("n, edges, expected", [
+    (1, [], dict(avg_degree=0.0, clustering=0.0, components=1, efficiency=0.0)),
+    (2, [(0, 1)], dict(avg_degree=1.0, avg_shortest_path=1.0, efficiency=1.0)),
+    (3, [(0, 1), (1, 2), (0, 2)], dict(clustering=1.0, avg_shortest_path=1.0)),
+    # two separate edges: pooled L = 1 over the 2 connected pairs; E = 2 / 6
+    (4, [(0, 1), (2, 3)], dict(avg_shortest_path=1.0, components=2, efficiency=1 / 3,
+                               largest_component_share=0.5)),
+])
+def test_hand_made_graphs(n, edges, expected):
+    m = graph_metrics(ig.Graph(n=n, edges=edges))
+    for k, v in expected.items():
+        assert getattr(m, k) == pytest.approx(v)
+    assert_same(m, networkx_metrics(n, edges))
+
+
+def test_no_edges_gives_nan_path_length():
+    m = graph_metrics(ig.Graph(n=5))
+    assert math.isnan(m.avg_shortest_path) and math.isnan(m.largest_component_avg_shortest_path)
+    assert m.components == 5 and m.efficiency == 0.0
+    assert math.isnan(graph_metrics(ig.Graph(n=0)).avg_degree)
+
+
+def test_pooled_and_largest_component_path_lengths_differ_after_a_split():
+    # a 6-path split into a 4-path and a 2-path: pooled L mixes both, the largest keeps its own
+    edges = [(0, 1), (1, 2), (2, 3), (4, 5)]
+    m = graph_metrics(ig.Graph(n=6, edges=edges))
+    assert m.largest_component_avg_shortest_path == pytest.approx(10 / 6)
+    assert m.avg_shortest_path == pytest.approx((10 + 1) / 7)
+    assert m.largest_component_share == pytest.approx(4 / 6)
+
+
+def test_matches_igraph_own_average_path_length_and_clustering():
+    rng = np.random.default_rng(5)
+    edges = random_edges(rng, 200, 0.012)
+    g = ig.Graph(n=200, edges=edges)
+    m = graph_metrics(g)
+    assert m.avg_shortest_path == pytest.approx(g.average_path_length(directed=False, unconn=True), rel=1e-12)
+    assert m.clustering == pytest.approx(g.transitivity_avglocal_undirected(mode="zero"), rel=1e-12)
+
+
+@pytest.mark.parametrize("rule", ["all", "strong", "bonds"])
+def test_region_graphs_of_a_pile_frame_equal_networkx(rule):
+    s = load_scenario("paper")
+    f = hex_pile_frame(s, n_particles=600, contacts=1300, seed=3)
+    edges = make_edge_rule(rule).edges(f.contacts)
+    masks = default_regions(s).masks(f.particles.x, f.particles.y)
+    for mask in masks:
+        members = np.flatnonzero(mask)
+        if len(members) == 0:
+            continue
+        local = np.full(len(mask), -1)
+        local[members] = np.arange(len(members))
+        sel = mask[edges[:, 0]] & mask[edges[:, 1]]
+        e = np.column_stack((local[edges[sel, 0]], local[edges[sel, 1]])).tolist()
+        assert_same(graph_metrics(ig.Graph(n=len(members), edges=e)), networkx_metrics(len(members), e))
