@@ -15,7 +15,7 @@ import click
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("replay.commands:demo", "Run the built-in demo: simulate a slope, monitor it live, alarm."),
     "sim": ("sim.cli:sim", "Build slope piles and run the DEM (publishes a frame log)."),
-    "log": ("sim.cli:log", "Inspect, export and recover frame logs."),
+    "log": ("sim.cli_log:log", "Inspect, export and recover frame logs."),
     "monitor": ("monitor.cli:monitor", "Follow a frame log and raise the instability alarm."),
     "replay": ("replay.commands:replay", "Replay a finished or crashed log through the monitor."),
     "validate": ("replay.commands:validate", "Check the alarm against the E velocity peak for A-D."),
