@@ -1,0 +1,122 @@
+"""``slopewatch log``: inspect, export and recover frame logs (thin wrappers over :mod:`sim.log`).
+
+Library errors become one-line ``click.ClickException`` messages; truncation warnings are
+printed to stderr as one line each.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import warnings
+from pathlib import Path
+from typing import Any, Iterator
+
+import click
+
+_LOG = click.Path(dir_okay=False, path_type=Path)
+
+
+@contextlib.contextmanager
+def _library_errors() -> Iterator[None]:
+    """Library errors -> ClickException; LogTruncatedWarning -> one stderr line each."""
+    from sim.log import LogFormatError, LogTruncatedWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", LogTruncatedWarning)
+        try:
+            yield
+        except (LogFormatError, FileNotFoundError, OSError, ValueError) as exc:
+            raise click.ClickException(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+        finally:
+            for w in caught:
+                if issubclass(w.category, LogTruncatedWarning):
+                    click.echo(f"warning: {w.message}", err=True)
+                else:
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+
+@click.group(name="log")
+def log() -> None:
+    """Inspect, export and recover frame logs (MCAP files written by the simulator)."""
+
+
+def _mm(value: Any) -> str:
+    return f"{value * 1e3:g} mm" if isinstance(value, (int, float)) else str(value)
+
+
+@log.command()
+@click.argument("log_path", metavar="LOG", type=_LOG)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
+def info(log_path: Path, as_json: bool) -> None:
+    """Show a log's scenario, channels, frame count, time span and whether the run finished."""
+    with _library_errors():
+        from sim.log import open_log
+
+        with open_log(log_path) as lf:
+            summary = lf.info()
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+        return
+    s = summary["scenario"]
+    status = "finished" if summary["finished"] else "NOT finished (no end-of-run marker)"
+    if summary["run_end"] and summary["run_end"]["status"] != "finished":
+        status = f"ended with {summary['run_end']['status']}: {summary['run_end']['message']}"
+    span = ("no frames" if summary["t_start_s"] is None
+            else f"{summary['t_start_s']:.6g} .. {summary['t_end_s']:.6g} s")
+    lines = [
+        f"log       {summary['path']} ({summary['bytes']} bytes, format {summary['format_version']}, "
+        f"code {summary['code_version']})",
+        f"run       {status}",
+        f"frames    {summary['frames']} ({span})",
+    ]
+    if summary["truncated_at"] is not None:
+        lines.append(f"cut at    byte {summary['truncated_at']} (crashed or cut-off writer; "
+                     "`slopewatch log recover` rewrites it)")
+    plate = s.get("plate", {})
+    run = s.get("run", {})
+    lines.append(f"scenario  {s.get('name', '?')}, seed {s.get('seed', '?')}, strength reduction "
+                 f"{s.get('strength_reduction', '?')}, plate {plate.get('position') or ''} at x = "
+                 f"{_mm(plate.get('x'))}, speed {_mm(plate.get('speed'))}/s, frame interval "
+                 f"{run.get('frame_interval', '?')} s, dt {run.get('dt', '?')} s")
+    lines.append("channels")
+    for topic, ch in summary["channels"].items():
+        lines.append(f"  {topic:<14} {ch['messages']:>8} messages  ({ch['message_encoding']}, "
+                     f"schema {ch['schema_name']} [{ch['schema_encoding']}])")
+    click.echo("\n".join(lines))
+
+
+@log.command()
+@click.argument("log_path", metavar="LOG", type=_LOG)
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for particles.parquet and contacts.parquet (created if missing).")
+@click.option("--every", default=1, show_default=True, type=click.IntRange(min=1),
+              help="Keep every N-th frame.")
+def export(log_path: Path, out_dir: Path, every: int) -> None:
+    """Export the frames as two Parquet tables (SI units) for pandas, polars or DuckDB.
+
+    particles.parquet: frame, t, id, x, y, vx, vy, omega, radius.
+    contacts.parquet: frame, t, i, j, fn, fn_contact, fn_bond, ft, bonded.
+    """
+    with _library_errors():
+        from sim.log import export_parquet, open_log
+
+        with open_log(log_path) as lf:
+            with click.progressbar(length=lf.frame_count, label="exporting frames",
+                                   file=click.get_text_stream("stderr")) as bar:
+                result = export_parquet(lf, out_dir, every=every, progress=bar.update)
+    click.echo(f"wrote {result['particles']} ({result['particle_rows']} rows) and "
+               f"{result['contacts']} ({result['contact_rows']} rows) from {result['frames']} frames")
+
+
+@log.command()
+@click.argument("log_path", metavar="LOG", type=_LOG)
+@click.argument("out", metavar="OUT", type=_LOG)
+def recover(log_path: Path, out: Path) -> None:
+    """Rewrite a crashed or cut-off LOG as a finished, indexed log OUT."""
+    with _library_errors():
+        from sim.log import recover_log
+
+        result = recover_log(log_path, out)
+    note = " (added an end-of-run marker with status error)" if result["added_run_end"] else ""
+    click.echo(f"wrote {out}: {result['frames']} frames{note}")
