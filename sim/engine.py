@@ -1,25 +1,55 @@
 """The DEM engine: state arrays of the slope plus the numba kernels that advance them.
 
-CONTRACT STUB (written first so packing, the run loop and the kernels can be built side by
-side). The sim/physics work replaces every ``NotImplementedError`` and may add methods, but
-keeps these names, arguments and units.
-
 Model: quasi-2D. Spheres whose centres stay in the x-y plane translate in x, y and rotate
 about z; mass and moment of inertia are those of the sphere (m = rho 4/3 pi r^3,
 I = 2/5 m r^2). Contacts are Hertz-Mindlin (no-slip) with Tsuji damping, Coulomb friction and
-rolling friction; bonds are parallel bonds (Potyondy & Cundall 2004, EDEM "Hertz-Mindlin with
-bonding") added on top of the base contact. Walls: left, right, floor of the scenario box; a
-rigid horizontal plate of finite width moving down at constant speed for the loading period.
-Everything is SI.
+rolling friction (:mod:`sim.kernels.contact`); bonds are parallel bonds (Potyondy & Cundall
+2004, EDEM "Hertz-Mindlin with bonding", :mod:`sim.kernels.bond`) added on top of the base
+contact. Walls: left, right, floor of the scenario box; a rigid horizontal plate of finite
+width moving down at constant speed for the loading period. Everything is SI.
+
+Choices the paper leaves open (documented here once):
+
+* walls and the plate are rigid in geometry and have the grains' elastic constants (E*, G*
+  of two grains of Tab. 1, R* = r, m* = m): the paper's plate is metal, but a steel-stiff plate
+  would only stiffen the contacts of the few grains under it while halving the stable time step;
+  the plate is a kinematic boundary, what matters is its prescribed motion;
+* grain-wall and grain-plate friction is ``material.wall_friction``, not strength-reduced (k
+  reduces the soil's friction, eq. 14, not the soil-steel interface);
+* the automatic time step is ``run.dt_safety`` times the smallest of the Rayleigh time step
+  ``pi r sqrt(rho / G) / (0.1631 nu + 0.8766)`` and the bond spring periods
+  ``sqrt(m / (k_n A))``, ``sqrt(m / (k_t A))``, ``sqrt(I_p / (k_n I))``,
+  ``sqrt(I_p / (k_t A r^2))`` (I_p the grain's moment of inertia; bond terms only once bonds
+  exist... and always included when bond stiffness > 0, so a pile keeps one dt before and
+  after bonding);
+* a run has blown up (:class:`BlowUpError`) when a value is not finite, a grain is more than
+  two diameters beyond a wall or the floor or ten box heights above the floor, or a grain moves
+  more than a tenth of the smallest radius in one step (the contacts are then unresolved: this
+  is the "energy exploding" check, by speed).
+
+Examples
+--------
+>>> import numpy as np
+>>> from sim.scenario import load_scenario
+>>> s = load_scenario("quick")
+>>> e = Engine(s, np.array([[0.0, s.box.y_floor + 0.0015]]), np.array([0.0015]))
+>>> e.advance(10)
+>>> e.steps, len(e.particles()), len(e.contacts())
+(10, 1, 0)
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .frame import BondBreak, Contacts, Particles
+from .kernels import neighbours as nb
+from .kernels import params as P
+from .kernels import step as ks
+from .kernels.bond import BROKEN_SHEAR, BROKEN_TENSION, INTACT
 from .scenario import Scenario
 
 
@@ -48,6 +78,35 @@ class PlateMotion:
     load_duration: float
 
 
+#: neighbour-list skin as a fraction of the smallest radius (rebuild after skin/2 of travel)
+SKIN_FRACTION = 0.2
+#: blow-up check interval, steps (plus after every advance and every rebuild)
+CHECK_EVERY = 256
+_MODES = {BROKEN_TENSION: "tension", BROKEN_SHEAR: "shear"}
+_STATE_VERSION = 1
+
+
+def rayleigh_time_step(radius: float, density: float, shear_modulus: float, poisson: float) -> float:
+    """Rayleigh time step ``pi r sqrt(rho / G) / (0.1631 nu + 0.8766)``, s."""
+    return math.pi * radius * math.sqrt(density / shear_modulus) / (0.1631 * poisson + 0.8766)
+
+
+def automatic_time_step(scenario: Scenario, radii: np.ndarray) -> float:
+    """The time step the engine uses when ``scenario.run.dt == 0``, s (see module docstring)."""
+    mat, bond = scenario.material, scenario.bond
+    r = float(np.min(radii))
+    limits = [rayleigh_time_step(r, mat.density, mat.shear_modulus, mat.poisson_ratio)]
+    m = mat.density * 4.0 / 3.0 * math.pi * r**3
+    ip = 0.4 * m * r**2
+    kn = bond.normal_stiffness * bond.stiffness_scale
+    kt = bond.tangential_stiffness * bond.stiffness_scale
+    area, inertia = bond.area, bond.polar_moment / 2
+    for mass, k in ((m, kn * area), (m, kt * area), (ip, kn * inertia), (ip, kt * area * r**2)):
+        if k > 0:
+            limits.append(math.sqrt(mass / k))
+    return scenario.run.dt_safety * min(limits)
+
+
 class Engine:
     """DEM state and stepping.
 
@@ -63,70 +122,384 @@ class Engine:
     omega : (N,) float64, rad/s, optional
     t : float, s
         Time of the given state.
+
+    Raises
+    ------
+    ValueError
+        Arrays of the wrong shape, non-finite values, radii <= 0, grains more than half a radius
+        into a wall or the floor.
+
+    Notes
+    -----
+    Velocities are those of the leapfrog half step (``v_{n-1/2}``); the contact forces that
+    :meth:`contacts` reports are those of the last force evaluation, i.e. at the positions
+    one step before the current ones (one step of drift, well under a micrometre).
     """
 
     def __init__(self, scenario: Scenario, positions: np.ndarray, radii: np.ndarray,
                  fixed: np.ndarray | None = None, velocities: np.ndarray | None = None,
                  omega: np.ndarray | None = None, t: float = 0.0):
-        raise NotImplementedError
+        self.scenario = scenario
+        pos = _array(positions, "positions", (None, 2))
+        n = pos.shape[0]
+        self._pos = pos
+        self._radius = _array(radii, "radii", (n,))
+        if np.any(self._radius <= 0):
+            raise ValueError("radii must all be > 0")
+        self._vel = np.zeros((n, 2)) if velocities is None else _array(velocities, "velocities", (n, 2))
+        self._omega = np.zeros(n) if omega is None else _array(omega, "omega", (n,))
+        if fixed is None:
+            self._fixed = np.zeros(n, np.bool_)
+        else:
+            f = np.asarray(fixed)
+            if f.shape != (n,):
+                raise ValueError(f"fixed must have shape ({n},), got {f.shape}")
+            self._fixed = np.ascontiguousarray(f, dtype=np.bool_)
+        box = scenario.box
+        r_max = float(self._radius.max()) if n else 0.0
+        # centres must lie inside the walls and above the floor by more than half a radius
+        # (resting grains overlap a wall by a Hertz overlap, far less than that)
+        half = 0.5 * self._radius
+        outside = (pos[:, 0] - half < box.x_min) | (pos[:, 0] + half > box.x_max) | (
+            pos[:, 1] - half < box.y_floor)
+        if np.any(outside):
+            k = int(np.flatnonzero(outside)[0])
+            raise ValueError(f"grain {k} at ({pos[k, 0]:.6g}, {pos[k, 1]:.6g}) m with radius "
+                             f"{self._radius[k]:.3g} m lies (half) beyond a wall or the floor of the box")
+        self._vel[self._fixed] = 0.0
+        self._omega[self._fixed] = 0.0
+        mat = scenario.material
+        self._mass = mat.density * 4.0 / 3.0 * math.pi * self._radius**3
+        self._inertia = 0.4 * self._mass * self._radius**2
+        self.dt = float(scenario.run.dt) if scenario.run.dt > 0 else (
+            automatic_time_step(scenario, self._radius) if n else 1e-6)
+        self._t_origin = float(t)
+        self._k = 0  # steps since _t_origin
+        self.steps = 0
+        self._skin = SKIN_FRACTION * (float(self._radius.min()) if n else 1e-3)
+        self._prm = self._parameters(r_max)
+        self._wall_xi = np.zeros((n, 4))
+        self._force = np.zeros((n, 2))
+        self._torque = np.zeros(n)
+        self._plate_f = np.zeros((n, 2))
+        self._plate = np.zeros(7)  # on, x, y0, width, speed, duration, t0
+        self._set_bonds(np.zeros((0, 2), np.int32), np.zeros(0, np.int8), np.zeros((0, 3)),
+                        np.zeros((0, 2)), np.zeros((0, 3)))
+        self._rebuild(carry=False)
+        self._reported = np.zeros(0, np.bool_)
+        self._refresh_reports()
+
+    # --- parameters ----------------------------------------------------------------------
+    def _parameters(self, r_max: float) -> np.ndarray:
+        s = self.scenario
+        mat, bond, box = s.material, s.bond, s.box
+        e_mod = 2.0 * mat.shear_modulus * (1.0 + mat.poisson_ratio)
+        prm = np.zeros(P.N_PARAMS)
+        prm[P.DT] = self.dt
+        prm[P.GRAVITY] = s.run.gravity
+        prm[P.E_STAR] = e_mod / (2.0 * (1.0 - mat.poisson_ratio**2))
+        prm[P.G_STAR] = mat.shear_modulus / (2.0 * (2.0 - mat.poisson_ratio))
+        ln_e = math.log(mat.restitution)
+        prm[P.DAMP] = -2.0 * math.sqrt(5.0 / 6.0) * ln_e / math.sqrt(ln_e**2 + math.pi**2)
+        prm[P.MU] = s.effective_friction
+        prm[P.MU_ROLL] = mat.rolling_friction
+        prm[P.MU_WALL] = mat.wall_friction
+        prm[P.X_MIN], prm[P.X_MAX], prm[P.Y_FLOOR] = box.x_min, box.x_max, box.y_floor
+        prm[P.BOND_KN] = bond.normal_stiffness * bond.stiffness_scale
+        prm[P.BOND_KT] = bond.tangential_stiffness * bond.stiffness_scale
+        prm[P.BOND_RADIUS] = bond.radius
+        prm[P.BOND_AREA] = bond.area
+        prm[P.BOND_INERTIA] = bond.polar_moment / 2.0
+        prm[P.BOND_SIGMA] = s.effective_normal_strength
+        prm[P.BOND_TAU] = s.effective_shear_strength
+        prm[P.BOND_ZETA] = bond.damping
+        prm[P.REBUILD_DISP2] = (0.5 * self._skin) ** 2
+        r_min = float(self._radius.min()) if self._radius.size else 1e-3
+        prm[P.V_LIMIT2] = (0.1 * r_min / self.dt) ** 2
+        prm[P.ESCAPE_MARGIN] = 4.0 * r_max
+        prm[P.Y_CEILING] = box.y_floor + 10.0 * box.height
+        return prm
 
     # --- time --------------------------------------------------------------------------
     dt: float  # s, the time step in use (automatic when scenario.run.dt == 0)
-    t: float  # s
     steps: int  # steps taken since construction
+
+    @property
+    def t(self) -> float:
+        """Simulated time, s (``t_origin + k dt``, so it does not drift with rounding)."""
+        return self._t_origin + self._k * self.dt
+
+    @t.setter
+    def t(self, value: float) -> None:
+        # the plate's start time moves with the clock so its travel is unchanged
+        self._plate[6] += float(value) - self.t
+        self._prm[P.PLATE_T0] = self._plate[6]
+        self._t_origin = float(value)
+        self._k = 0
 
     def advance(self, n_steps: int) -> None:
         """Take ``n_steps`` time steps. Raises :class:`BlowUpError`."""
-        raise NotImplementedError
+        n_steps = int(n_steps)
+        if n_steps < 0:
+            raise ValueError(f"n_steps must be >= 0, got {n_steps}")
+        out = np.zeros(3, np.int64)
+        left = n_steps
+        while left > 0:
+            ks.run_steps(left, self._k, self._t_origin, CHECK_EVERY, self._pos, self._vel, self._omega,
+                         self._radius, self._mass, self._inertia, self._fixed, self._pair_i, self._pair_j,
+                         self._pair_hist, self._pair_out, self._gptr, self._gcodes, self._bond_ij,
+                         self._bond_status, self._bond_state, self._bond_rep, self._bond_out,
+                         self._bond_break, self._bptr, self._bcodes, self._wall_xi, self._force,
+                         self._torque, self._plate_f, self._ref_pos, self._prm, out)
+            done, status, culprit = int(out[0]), int(out[1]), int(out[2])
+            self._k += done
+            self.steps += done
+            left -= done
+            if status == ks.REBUILD:
+                self._rebuild(carry=True)
+            elif status != ks.OK:
+                raise BlowUpError(self.steps, self.t, self._reason(status, culprit), self.dt)
+
+    def _reason(self, status: int, k: int) -> str:
+        x, y = self._pos[k]
+        v = math.hypot(*self._vel[k])
+        if status == ks.NAN:
+            return f"grain {k} has a non-finite position, velocity or spin"
+        if status == ks.ESCAPED:
+            return f"grain {k} left the box (at x = {x * 1e3:.1f} mm, y = {y * 1e3:.1f} mm)"
+        return (f"grain {k} moves at {v:.3g} m/s, more than a tenth of a radius per step "
+                f"(kinetic energy exploding)")
+
+    def _rebuild(self, carry: bool) -> None:
+        n = self._pos.shape[0]
+        ptr, pi, pj = nb.build_pairs(self._pos, self._radius, self._skin)
+        hist = np.zeros((pj.shape[0], 4))
+        if carry:
+            nb.carry_pair_arrays(self._ptr, self._pair_j, self._pair_hist, ptr, pj, hist)
+        self._ptr, self._pair_i, self._pair_j, self._pair_hist = ptr, pi, pj, hist
+        self._pair_out = np.zeros((pj.shape[0], 4))
+        self._gptr, self._gcodes = nb.gather_index(n, pi, pj)
+        self._ref_pos = self._pos.copy()
+
+    def _refresh_reports(self) -> None:
+        """Evaluate the contact and bond forces of the current state without touching it (so
+        :meth:`contacts` is meaningful before the first step)."""
+        hist = self._pair_hist.copy()
+        status = self._bond_status.copy()
+        ks.pair_bond_pass(self.t, self._pos, self._vel, self._omega, self._radius, self._mass,
+                          self._inertia, self._pair_i, self._pair_j, hist, self._pair_out,
+                          self._bond_ij, status, self._bond_state.copy(), self._bond_rep,
+                          self._bond_out, self._bond_break.copy(), self._prm)
+        # keep the reported forces, not the history increments of this trial evaluation
+        self._pair_hist[:, 1:] = hist[:, 1:]
 
     # --- set-up ------------------------------------------------------------------------
+    def _set_bonds(self, ij, status, state, rep, brk) -> None:
+        n = self._pos.shape[0]
+        self._bond_ij = np.ascontiguousarray(ij, np.int32)
+        self._bond_status = np.ascontiguousarray(status, np.int8)
+        self._bond_state = np.ascontiguousarray(state, np.float64)
+        self._bond_rep = np.ascontiguousarray(rep, np.float64)
+        self._bond_break = np.ascontiguousarray(brk, np.float64)
+        self._bond_out = np.zeros((ij.shape[0], 4))
+        self._bptr, self._bcodes = nb.gather_index(n, self._bond_ij[:, 0].copy(), self._bond_ij[:, 1].copy())
+
     def form_bonds(self, gap: float) -> int:
         """Bond every pair whose surfaces are within ``gap`` (m) of touching; returns how many.
 
-        Bond forces and moments start at zero (EDEM Bonding V2).
+        Bond forces and moments start at zero (EDEM Bonding V2). Bonds form once: calling
+        this again raises ``RuntimeError``.
         """
-        raise NotImplementedError
+        if gap < 0 or not math.isfinite(gap):
+            raise ValueError(f"bond gap must be a finite length >= 0 m, got {gap!r}")
+        if self._bond_ij.shape[0]:
+            raise RuntimeError("bonds have already been formed (they form once, at the bond time)")
+        _, pi, pj = nb.build_pairs(self._pos, self._radius, float(gap))
+        ij = np.stack([pi, pj], axis=1)
+        nb_ = ij.shape[0]
+        self._set_bonds(ij, np.zeros(nb_, np.int8), np.zeros((nb_, 3)), np.zeros((nb_, 2)),
+                        np.zeros((nb_, 3)))
+        self._reported = np.zeros(nb_, np.bool_)
+        return nb_
 
     def set_plate(self, plate: PlateMotion | None) -> None:
         """Put the plate in (it starts moving at the current time ``t``) or take it out."""
-        raise NotImplementedError
+        if plate is None:
+            self._plate[:] = 0.0
+        else:
+            vals = (plate.x_center, plate.y_bottom0, plate.width, plate.speed, plate.load_duration)
+            if not all(math.isfinite(v) for v in vals) or plate.width <= 0 or plate.speed < 0 \
+                    or plate.load_duration < 0:
+                raise ValueError(f"bad plate motion {plate} (need finite values, width > 0, "
+                                 f"speed >= 0, load_duration >= 0)")
+            self._plate[:] = (1.0, *vals, self.t)
+        self._plate_to_params()
+        self._wall_xi[:, 3] = 0.0
+        self._plate_f[:] = 0.0
+
+    def set_gravity(self, gx: float, gy: float) -> None:
+        """Set the gravity vector (m/s^2; the scenario's is ``(0, -run.gravity)``).
+
+        Tilting gravity by theta is the same as tilting the floor by theta: the tests of
+        sliding and rolling on an incline use this.
+        """
+        self._prm[P.GRAVITY_X] = float(gx)
+        self._prm[P.GRAVITY] = -float(gy)
+
+    def _plate_to_params(self) -> None:
+        on, x, y0, w, v, dur, t0 = self._plate
+        self._prm[P.PLATE_ON] = on
+        self._prm[P.PLATE_X] = x
+        self._prm[P.PLATE_Y0] = y0
+        self._prm[P.PLATE_HALF_WIDTH] = 0.5 * w
+        self._prm[P.PLATE_SPEED] = v
+        self._prm[P.PLATE_DURATION] = dur
+        self._prm[P.PLATE_T0] = t0
 
     # --- views of the state (copies) ----------------------------------------------------
+    @property
+    def n_particles(self) -> int:
+        return int(self._pos.shape[0])
+
     def particles(self) -> Particles:
         """Particle arrays in the frame contract; ``id`` = index into the arrays."""
-        raise NotImplementedError
+        n = self.n_particles
+        return Particles.from_arrays(id=np.arange(n, dtype=np.int32), x=self._pos[:, 0].copy(),
+                                     y=self._pos[:, 1].copy(), vx=self._vel[:, 0].copy(),
+                                     vy=self._vel[:, 1].copy(), omega=self._omega.copy(),
+                                     radius=self._radius.copy())
+
+    @property
+    def fixed(self) -> np.ndarray:
+        """(N,) bool, the grains held fixed (copy)."""
+        return self._fixed.copy()
 
     def contacts(self) -> Contacts:
         """Touching or bonded pairs in the frame contract (:mod:`sim.frame`)."""
-        raise NotImplementedError
+        n = np.int64(max(self.n_particles, 1))
+        touch = self._pair_hist[:, 3] != 0.0
+        ci = self._pair_i[touch].astype(np.int64)
+        cj = self._pair_j[touch].astype(np.int64)
+        cfn = self._pair_hist[touch, 1]
+        cft = self._pair_hist[touch, 2]
+        intact = self._bond_status == INTACT
+        bi = self._bond_ij[intact, 0].astype(np.int64)
+        bj = self._bond_ij[intact, 1].astype(np.int64)
+        keys_c = ci * n + cj
+        keys_b = bi * n + bj
+        keys = np.union1d(keys_c, keys_b)
+        m = keys.shape[0]
+        fn_c = np.zeros(m)
+        ft_c = np.zeros(m)
+        fn_b = np.zeros(m)
+        ft_b = np.zeros(m)
+        bonded = np.zeros(m, np.uint8)
+        pc = np.searchsorted(keys, keys_c)
+        fn_c[pc] = cfn
+        ft_c[pc] = cft
+        pb = np.searchsorted(keys, keys_b)
+        fn_b[pb] = self._bond_rep[intact, 0]
+        ft_b[pb] = self._bond_rep[intact, 1]
+        bonded[pb] = 1
+        return Contacts.from_arrays(i=(keys // n).astype(np.int32), j=(keys % n).astype(np.int32),
+                                    fn=fn_c + fn_b, fn_contact=fn_c, fn_bond=fn_b,
+                                    ft=np.abs(ft_c + ft_b), bonded=bonded)
 
     def pop_bond_breaks(self) -> list[BondBreak]:
-        """Bond breaks since the last call, in time order."""
-        raise NotImplementedError
+        """Bond breaks since the last call, in time order (ties by bond pair)."""
+        new = np.flatnonzero((self._bond_status != INTACT) & ~self._reported)
+        if new.size == 0:
+            return []
+        self._reported[new] = True
+        new = new[np.argsort(self._bond_break[new, 0], kind="stable")]
+        return [BondBreak(t=float(self._bond_break[b, 0]), i=int(self._bond_ij[b, 0]),
+                          j=int(self._bond_ij[b, 1]), mode=_MODES[int(self._bond_status[b])],
+                          x=float(self._bond_break[b, 1]), y=float(self._bond_break[b, 2]))
+                for b in new]
 
     def bond_tally(self) -> tuple[int, int, int]:
         """(intact bonds, broken in tension, broken in shear)."""
-        raise NotImplementedError
+        s = self._bond_status
+        return (int(np.count_nonzero(s == INTACT)), int(np.count_nonzero(s == BROKEN_TENSION)),
+                int(np.count_nonzero(s == BROKEN_SHEAR)))
 
     def plate_force(self) -> tuple[float, float]:
         """(fx, fy) the soil exerts on the plate, N (fy > 0 pushes the plate up)."""
-        raise NotImplementedError
+        f = self._plate_f.sum(axis=0)
+        return (-float(f[0]) + 0.0, -float(f[1]) + 0.0)
 
     def plate_position(self) -> tuple[float, float]:
-        """(x centre, y bottom) of the plate, m."""
-        raise NotImplementedError
+        """(x centre, y bottom) of the plate, m (at the current time)."""
+        y, _ = ks.plate_bottom(self._prm, self.t)
+        return (float(self._plate[1]), float(y))
 
     def kinetic_energy(self) -> float:
         """Translational plus rotational kinetic energy of the grains, J."""
-        raise NotImplementedError
+        return float(0.5 * np.sum(self._mass * np.sum(self._vel**2, axis=1))
+                     + 0.5 * np.sum(self._inertia * self._omega**2))
 
     # --- persistence (the packed-pile cache) ---------------------------------------------
+    _STATE_KEYS = ("positions", "radii", "fixed", "velocities", "omega", "clock", "pair_ptr", "pair_i",
+                   "pair_j", "pair_hist", "ref_pos", "wall_xi", "plate_f", "plate", "bond_ij",
+                   "bond_status", "bond_state", "bond_rep", "bond_break", "bond_reported", "version")
+
     def state(self) -> dict[str, np.ndarray]:
         """Every array needed to resume exactly (grains, bonds with their forces, contact
         history), for ``np.savez``; plain numeric arrays only (no pickle)."""
-        raise NotImplementedError
+        arrays = {
+            "positions": self._pos, "radii": self._radius, "fixed": self._fixed,
+            "velocities": self._vel, "omega": self._omega,
+            "clock": np.array([self._t_origin, float(self._k), float(self.steps), self.dt]),
+            "pair_ptr": self._ptr, "pair_i": self._pair_i, "pair_j": self._pair_j,
+            "pair_hist": self._pair_hist, "ref_pos": self._ref_pos, "wall_xi": self._wall_xi,
+            "plate_f": self._plate_f, "plate": self._plate, "bond_ij": self._bond_ij,
+            "bond_status": self._bond_status, "bond_state": self._bond_state,
+            "bond_rep": self._bond_rep, "bond_break": self._bond_break,
+            "bond_reported": self._reported, "version": np.array([_STATE_VERSION]),
+        }
+        return {k: np.array(v, copy=True) for k, v in arrays.items()}
 
     @classmethod
     def from_state(cls, scenario: Scenario, state: dict[str, np.ndarray]) -> "Engine":
-        """Inverse of :meth:`state`."""
-        raise NotImplementedError
+        """Inverse of :meth:`state`; the parameters (k, dt, ...) come from ``scenario``.
+
+        With the scenario the state was saved under, stepping the restored engine gives
+        bit-identical results to stepping the original.
+        """
+        missing = [k for k in cls._STATE_KEYS if k not in state]
+        if missing:
+            raise ValueError(f"engine state: missing array(s) {', '.join(missing)}")
+        if int(np.asarray(state["version"]).ravel()[0]) != _STATE_VERSION:
+            raise ValueError(f"engine state: version {state['version']} is not {_STATE_VERSION}")
+        g = {k: np.asarray(state[k]) for k in cls._STATE_KEYS}
+        e = cls(scenario, g["positions"], g["radii"], fixed=g["fixed"], velocities=g["velocities"],
+                omega=g["omega"])
+        t_origin, k, steps, dt_saved = (float(v) for v in g["clock"])
+        e._k = int(k) if e.dt == dt_saved else 0
+        e._t_origin = t_origin if e.dt == dt_saved else t_origin + int(k) * dt_saved
+        e.steps = int(steps)
+        e._ptr = np.ascontiguousarray(g["pair_ptr"], np.int64)
+        e._pair_i = np.ascontiguousarray(g["pair_i"], np.int32)
+        e._pair_j = np.ascontiguousarray(g["pair_j"], np.int32)
+        e._pair_hist = np.array(g["pair_hist"], np.float64)
+        e._pair_out = np.zeros((e._pair_j.shape[0], 4))
+        e._gptr, e._gcodes = nb.gather_index(e.n_particles, e._pair_i, e._pair_j)
+        e._ref_pos = np.array(g["ref_pos"], np.float64)
+        e._wall_xi = np.array(g["wall_xi"], np.float64)
+        e._plate_f = np.array(g["plate_f"], np.float64)
+        e._plate = np.array(g["plate"], np.float64)
+        e._plate_to_params()
+        e._set_bonds(g["bond_ij"], g["bond_status"], g["bond_state"], g["bond_rep"], g["bond_break"])
+        e._reported = np.array(g["bond_reported"], np.bool_)
+        e._bond_out = np.zeros((e._bond_ij.shape[0], 4))
+        return e
+
+
+def _array(a, name: str, shape: tuple) -> np.ndarray:
+    arr = np.array(a, dtype=np.float64, copy=True)
+    if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape)):
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains non-finite values")
+    return np.ascontiguousarray(arr)

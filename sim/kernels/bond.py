@@ -1,0 +1,64 @@
+"""Parallel bonds of the bonded-particle model (Potyondy & Cundall 2004; EDEM Bonding V2).
+
+A bond between grains i and j carries a normal force ``fn`` (N, + compression), a tangential
+force ``ft`` along ``t`` (N, on j) and a bending moment ``mb`` about z (N m, on j). They start
+at zero when the bond forms and grow incrementally from the relative motion (paper eqs. 1-6,
+in 2D: no twist)::
+
+    dF_n = -k_n A vn dt      dF_t = -k_t A vt dt      dM_b = -k_n I (w_j - w_i) dt
+
+with k_n, k_t the stiffnesses per area (N/m^3), A = pi R_B^2, I = J/2 = pi R_B^4 / 4. Optional
+viscous bond damping with critical-damping ratio zeta adds ``-2 zeta sqrt(m* k A) v`` (and
+``-2 zeta sqrt(I* k_n I) (w_j - w_i)`` to the moment); it is transmitted but not part of the
+stress a bond fails at.
+
+Failure: the paper's eqs. 7-8 are garbled (both use F_t); implemented are the standard
+Potyondy-Cundall parallel-bond criteria,
+
+    sigma = -F_n / A + |M_b| R_B / I  >  normal strength   -> "tension" (mode 1)
+    tau   = |F_t| / A                 >  shear strength    -> "shear"   (mode 2)
+
+(in 2D the twisting term |M_t| R_B / J of tau is zero). If both are exceeded in one step the
+larger ratio stress/strength names the mode. A broken bond is gone for good; from the step it
+breaks the pair interacts through its Hertz-Mindlin contact alone.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ._jit import jit
+
+INTACT = 0
+BROKEN_TENSION = 1
+BROKEN_SHEAR = 2
+
+
+@jit
+def bond_update(fn, ft, mb, vn, vt, dw, kn_a, kt_a, kn_i, dt):
+    """Incremental elastic update; returns the new ``(fn, ft, mb)``."""
+    return fn - kn_a * vn * dt, ft - kt_a * vt * dt, mb - kn_i * dw * dt
+
+
+@jit
+def bond_failure(fn, ft, mb, area, inertia, radius, sigma_c, tau_c):
+    """0 if the bond holds, else 1 (tension) or 2 (shear); see the module docstring."""
+    sigma = -fn / area + abs(mb) * radius / inertia
+    tau = abs(ft) / area
+    rs = sigma / sigma_c
+    rt = tau / tau_c
+    if rs <= 1.0 and rt <= 1.0:
+        return INTACT
+    if rs >= rt:
+        return BROKEN_TENSION
+    return BROKEN_SHEAR
+
+
+@jit
+def bond_damping(vn, vt, dw, m_star, i_star, kn_a, kt_a, kn_i, zeta):
+    """Viscous bond damping ``(dfn, dft, dmb)`` for critical-damping ratio ``zeta``."""
+    if zeta == 0.0:
+        return 0.0, 0.0, 0.0
+    return (-2.0 * zeta * math.sqrt(m_star * kn_a) * vn,
+            -2.0 * zeta * math.sqrt(m_star * kt_a) * vt,
+            -2.0 * zeta * math.sqrt(i_star * kn_i) * dw)

@@ -1,0 +1,363 @@
+"""One DEM time step, and many of them: the two parallel passes and the step loop.
+
+Integration is the central-difference (leapfrog) scheme of PFC: at step n the forces are
+evaluated from the positions ``x_n`` and the velocities ``v_{n-1/2}`` (pass 1: every contact
+pair and every bond, in parallel, each writing only its own slots; pass 2: every particle, in
+parallel, gathering its pairs' and bonds' forces in a fixed order, adding walls, plate and
+gravity), then ``v_{n+1/2} = v_{n-1/2} + dt F / m`` and ``x_{n+1} = x_n + dt v_{n+1/2}``.
+No pass writes anything another thread reads, so results do not depend on the thread count.
+
+Rolling friction (EDEM type A, torque ``-mu_r F_n R omega_hat`` per contact) is applied as a
+resistance that brakes the spin towards zero but never reverses it within a step: the torque
+``mu_r R sum(F_n)`` acting on ``|omega|`` is what makes it resist rather than drive.
+
+Fixed grains are held at zero velocity (they still feel, and exert, contact forces).
+
+Per-pair arrays (parallel to the neighbour list): ``pair_hist (P, 4)`` = tangential history xi
+(m), compressive contact normal force ``max(F_n, 0)`` (N), contact tangential force (N), touching flag (1.0 when the
+overlap was >= 0); ``pair_out (P, 4)`` = force on j (x, y, N), torque on i, torque on j (N m).
+Per-bond arrays: ``bond_ij (B, 2)`` int32, ``bond_status (B,)`` int8 (0 intact, 1 broken in
+tension, 2 in shear), ``bond_state (B, 3)`` = elastic normal force (N, + compression),
+tangential force (N), bending moment (N m); ``bond_rep (B, 2)`` = normal and tangential force
+transmitted (elastic + damping), ``bond_out (B, 4)`` like ``pair_out``, ``bond_break (B, 3)`` =
+time (s), x, y (m) of the break. Per-particle outputs: ``force (N, 2)``, ``torque (N,)``,
+``plate_f (N, 2)`` the force of the plate on the grain. Wall history ``wall_xi (N, 4)``:
+left, right, floor, plate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+
+from . import params as P
+from ._jit import jit, jit_parallel
+from .bond import INTACT, bond_damping, bond_failure, bond_update
+from .contact import hertz_mindlin, wall_contact
+
+#: status codes of :func:`run_steps`
+OK = 0
+REBUILD = 1
+NAN = 2
+ESCAPED = 3
+TOO_FAST = 4
+
+
+@jit
+def plate_bottom(prm, t):
+    """y of the plate's bottom at time t, m, and its vertical velocity, m/s."""
+    s = t - prm[P.PLATE_T0]
+    if s <= 0.0:
+        return prm[P.PLATE_Y0], 0.0
+    if s >= prm[P.PLATE_DURATION]:
+        return prm[P.PLATE_Y0] - prm[P.PLATE_SPEED] * prm[P.PLATE_DURATION], 0.0
+    return prm[P.PLATE_Y0] - prm[P.PLATE_SPEED] * s, -prm[P.PLATE_SPEED]
+
+
+@jit
+def _pair_force(p, pos, vel, omega, radius, mass, pair_i, pair_j, pair_hist, pair_out, prm):
+    i = pair_i[p]
+    j = pair_j[p]
+    dx = pos[j, 0] - pos[i, 0]
+    dy = pos[j, 1] - pos[i, 1]
+    d = math.sqrt(dx * dx + dy * dy)
+    delta = radius[i] + radius[j] - d
+    if delta < 0.0 or d == 0.0:
+        pair_hist[p, 0] = 0.0
+        pair_hist[p, 1] = 0.0
+        pair_hist[p, 2] = 0.0
+        pair_hist[p, 3] = 0.0
+        pair_out[p, 0] = 0.0
+        pair_out[p, 1] = 0.0
+        pair_out[p, 2] = 0.0
+        pair_out[p, 3] = 0.0
+        return
+    nx = dx / d
+    ny = dy / d
+    tx = -ny
+    ty = nx
+    # contact point in the middle of the overlap: the arms add up to d, so a rigidly
+    # co-rotating pair has no relative tangential velocity and angular momentum is conserved
+    arm_i = radius[i] - 0.5 * delta
+    arm_j = radius[j] - 0.5 * delta
+    spin = omega[i] * arm_i + omega[j] * arm_j
+    rvx = vel[j, 0] - vel[i, 0] - spin * tx
+    rvy = vel[j, 1] - vel[i, 1] - spin * ty
+    vn = rvx * nx + rvy * ny
+    vt = rvx * tx + rvy * ty
+    r_star = radius[i] * radius[j] / (radius[i] + radius[j])
+    m_star = mass[i] * mass[j] / (mass[i] + mass[j])
+    fn, ft, xi = hertz_mindlin(delta, vn, vt, pair_hist[p, 0], r_star, m_star, prm[P.E_STAR],
+                               prm[P.G_STAR], prm[P.DAMP], prm[P.MU], prm[P.DT])
+    pair_hist[p, 0] = xi
+    pair_hist[p, 1] = max(fn, 0.0)
+    pair_hist[p, 2] = ft
+    pair_hist[p, 3] = 1.0
+    pair_out[p, 0] = fn * nx + ft * tx
+    pair_out[p, 1] = fn * ny + ft * ty
+    pair_out[p, 2] = -arm_i * ft
+    pair_out[p, 3] = -arm_j * ft
+
+
+@jit
+def _bond_force(b, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_status, bond_state,
+                bond_rep, bond_out, bond_break, prm):
+    if bond_status[b] != INTACT:
+        return
+    i = bond_ij[b, 0]
+    j = bond_ij[b, 1]
+    dx = pos[j, 0] - pos[i, 0]
+    dy = pos[j, 1] - pos[i, 1]
+    d = math.sqrt(dx * dx + dy * dy)
+    nx = dx / d
+    ny = dy / d
+    tx = -ny
+    ty = nx
+    gap = d - radius[i] - radius[j]
+    arm_i = radius[i] + 0.5 * gap  # the bond's centre, midway across the gap
+    arm_j = radius[j] + 0.5 * gap
+    spin = omega[i] * arm_i + omega[j] * arm_j
+    rvx = vel[j, 0] - vel[i, 0] - spin * tx
+    rvy = vel[j, 1] - vel[i, 1] - spin * ty
+    vn = rvx * nx + rvy * ny
+    vt = rvx * tx + rvy * ty
+    dw = omega[j] - omega[i]
+    area = prm[P.BOND_AREA]
+    kn_a = prm[P.BOND_KN] * area
+    kt_a = prm[P.BOND_KT] * area
+    kn_i = prm[P.BOND_KN] * prm[P.BOND_INERTIA]
+    fn, ft, mb = bond_update(bond_state[b, 0], bond_state[b, 1], bond_state[b, 2], vn, vt, dw,
+                             kn_a, kt_a, kn_i, prm[P.DT])
+    mode = bond_failure(fn, ft, mb, area, prm[P.BOND_INERTIA], prm[P.BOND_RADIUS],
+                        prm[P.BOND_SIGMA], prm[P.BOND_TAU])
+    if mode != INTACT:
+        bond_status[b] = mode
+        bond_break[b, 0] = t
+        bond_break[b, 1] = pos[i, 0] + arm_i * nx
+        bond_break[b, 2] = pos[i, 1] + arm_i * ny
+        for c in range(3):
+            bond_state[b, c] = 0.0
+        bond_rep[b, 0] = 0.0
+        bond_rep[b, 1] = 0.0
+        for c in range(4):
+            bond_out[b, c] = 0.0
+        return
+    bond_state[b, 0] = fn
+    bond_state[b, 1] = ft
+    bond_state[b, 2] = mb
+    m_star = mass[i] * mass[j] / (mass[i] + mass[j])
+    i_star = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
+    dfn, dft, dmb = bond_damping(vn, vt, dw, m_star, i_star, kn_a, kt_a, kn_i, prm[P.BOND_ZETA])
+    fn += dfn
+    ft += dft
+    mb += dmb
+    bond_rep[b, 0] = fn
+    bond_rep[b, 1] = ft
+    bond_out[b, 0] = fn * nx + ft * tx
+    bond_out[b, 1] = fn * ny + ft * ty
+    bond_out[b, 2] = -arm_i * ft - mb
+    bond_out[b, 3] = -arm_j * ft + mb
+
+
+@jit_parallel
+def pair_bond_pass(t, pos, vel, omega, radius, mass, inertia, pair_i, pair_j, pair_hist,
+                   pair_out, bond_ij, bond_status, bond_state, bond_rep, bond_out, bond_break,
+                   prm):
+    """Pass 1 at time ``t`` (s): every pair's contact force and every intact bond's force.
+
+    Updates the histories in place and may break bonds (see :mod:`sim.kernels.bond`).
+    """
+    n_p = pair_i.shape[0]
+    n_b = bond_ij.shape[0]
+    for k in numba.prange(n_p + n_b):
+        if k < n_p:
+            _pair_force(k, pos, vel, omega, radius, mass, pair_i, pair_j, pair_hist, pair_out, prm)
+        else:
+            _bond_force(k - n_p, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_status,
+                        bond_state, bond_rep, bond_out, bond_break, prm)
+
+
+@jit
+def _gather_one(k, t, pos, vel, omega, radius, mass, pair_hist, pair_out, gptr, gcodes, bond_out,
+                bond_status, bptr, bcodes, wall_xi, force, torque, plate_f, prm):
+    """Total force and torque on grain k; returns the rolling-resistance torque, N m."""
+    fx = 0.0
+    fy = 0.0
+    tq = 0.0
+    fn_sum = 0.0
+    for e in range(gptr[k], gptr[k + 1]):
+        code = gcodes[e]
+        p = code >> 1
+        if code & 1:
+            fx += pair_out[p, 0]
+            fy += pair_out[p, 1]
+            tq += pair_out[p, 3]
+        else:
+            fx -= pair_out[p, 0]
+            fy -= pair_out[p, 1]
+            tq += pair_out[p, 2]
+        fn_sum += pair_hist[p, 1]
+    for e in range(bptr[k], bptr[k + 1]):
+        code = bcodes[e]
+        b = code >> 1
+        if bond_status[b] != INTACT:
+            continue
+        if code & 1:
+            fx += bond_out[b, 0]
+            fy += bond_out[b, 1]
+            tq += bond_out[b, 3]
+        else:
+            fx -= bond_out[b, 0]
+            fy -= bond_out[b, 1]
+            tq += bond_out[b, 2]
+    x = pos[k, 0]
+    y = pos[k, 1]
+    vx = vel[k, 0]
+    vy = vel[k, 1]
+    w = omega[k]
+    r = radius[k]
+    m = mass[k]
+    es = prm[P.E_STAR]
+    gs = prm[P.G_STAR]
+    damp = prm[P.DAMP]
+    muw = prm[P.MU_WALL]
+    dt = prm[P.DT]
+    # left, right, floor: nearest wall point straight across
+    cfx, cfy, ctq, cfn, xi0 = wall_contact(x, y, vx, vy, w, r, m, prm[P.X_MIN], y, 0.0, 0.0,
+                                                     wall_xi[k, 0], es, gs, damp, muw, dt)
+    wall_xi[k, 0] = xi0
+    fx += cfx
+    fy += cfy
+    tq += ctq
+    fn_sum += cfn
+    cfx, cfy, ctq, cfn, xi1 = wall_contact(x, y, vx, vy, w, r, m, prm[P.X_MAX], y, 0.0, 0.0,
+                                                     wall_xi[k, 1], es, gs, damp, muw, dt)
+    wall_xi[k, 1] = xi1
+    fx += cfx
+    fy += cfy
+    tq += ctq
+    fn_sum += cfn
+    cfx, cfy, ctq, cfn, xi2 = wall_contact(x, y, vx, vy, w, r, m, x, prm[P.Y_FLOOR], 0.0, 0.0,
+                                                     wall_xi[k, 2], es, gs, damp, muw, dt)
+    wall_xi[k, 2] = xi2
+    fx += cfx
+    fy += cfy
+    tq += ctq
+    fn_sum += cfn
+    pfx = 0.0
+    pfy = 0.0
+    if prm[P.PLATE_ON] != 0.0:
+        yb, vyb = plate_bottom(prm, t)
+        xa = prm[P.PLATE_X] - prm[P.PLATE_HALF_WIDTH]
+        xb = prm[P.PLATE_X] + prm[P.PLATE_HALF_WIDTH]
+        qx = min(max(x, xa), xb)  # nearest point of the plate segment
+        pfx, pfy, ctq, cfn, xi3 = wall_contact(x, y, vx, vy, w, r, m, qx, yb, 0.0, vyb,
+                                                         wall_xi[k, 3], es, gs, damp, muw, dt)
+        wall_xi[k, 3] = xi3
+        fx += pfx
+        fy += pfy
+        tq += ctq
+        fn_sum += cfn
+    plate_f[k, 0] = pfx
+    plate_f[k, 1] = pfy
+    fx += m * prm[P.GRAVITY_X]
+    fy -= m * prm[P.GRAVITY]
+    force[k, 0] = fx
+    force[k, 1] = fy
+    torque[k] = tq
+    return prm[P.MU_ROLL] * r * fn_sum
+
+
+@jit_parallel
+def particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, pair_hist, pair_out, gptr,
+                  gcodes, bond_out, bond_status, bptr, bcodes, wall_xi, force, torque, plate_f,
+                  ref_pos, prm):
+    """Pass 2: gather forces on every grain at time ``t``, then advance it one step.
+
+    Returns how many grains have moved more than the rebuild distance since ``ref_pos``.
+    """
+    n = pos.shape[0]
+    dt = prm[P.DT]
+    lim2 = prm[P.REBUILD_DISP2]
+    moved = 0
+    for k in numba.prange(n):
+        roll = _gather_one(k, t, pos, vel, omega, radius, mass, pair_hist, pair_out, gptr, gcodes,
+                           bond_out, bond_status, bptr, bcodes, wall_xi, force, torque, plate_f, prm)
+        if fixed[k]:
+            vel[k, 0] = 0.0
+            vel[k, 1] = 0.0
+            omega[k] = 0.0
+            continue
+        vel[k, 0] += dt * force[k, 0] / mass[k]
+        vel[k, 1] += dt * force[k, 1] / mass[k]
+        w = omega[k] + dt * torque[k] / inertia[k]
+        brake = dt * roll / inertia[k]
+        if w > brake:
+            w -= brake
+        elif w < -brake:
+            w += brake
+        else:
+            w = 0.0
+        omega[k] = w
+        pos[k, 0] += dt * vel[k, 0]
+        pos[k, 1] += dt * vel[k, 1]
+        dx = pos[k, 0] - ref_pos[k, 0]
+        dy = pos[k, 1] - ref_pos[k, 1]
+        if dx * dx + dy * dy > lim2:
+            moved += 1
+    return moved
+
+
+@jit
+def check_state(pos, vel, omega, prm):
+    """Blow-up check: ``(status, particle)``; status OK, NAN, ESCAPED or TOO_FAST."""
+    margin = prm[P.ESCAPE_MARGIN]
+    for k in range(pos.shape[0]):
+        x = pos[k, 0]
+        y = pos[k, 1]
+        v2 = vel[k, 0] * vel[k, 0] + vel[k, 1] * vel[k, 1]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(v2) and math.isfinite(omega[k])):
+            return NAN, k
+        if x < prm[P.X_MIN] - margin or x > prm[P.X_MAX] + margin or y < prm[P.Y_FLOOR] - margin \
+                or y > prm[P.Y_CEILING]:
+            return ESCAPED, k
+        if v2 > prm[P.V_LIMIT2]:
+            return TOO_FAST, k
+    return OK, -1
+
+
+@jit
+def run_steps(n_steps, step0, t_origin, check_every, pos, vel, omega, radius, mass, inertia, fixed,
+              pair_i, pair_j, pair_hist, pair_out, gptr, gcodes, bond_ij, bond_status, bond_state,
+              bond_rep, bond_out, bond_break, bptr, bcodes, wall_xi, force, torque, plate_f, ref_pos,
+              prm, out):
+    """Take up to ``n_steps`` steps from global step ``step0`` (time ``t_origin + step dt``).
+
+    Stops early after a step that needs a neighbour-list rebuild (status REBUILD) or when the
+    blow-up check (every ``check_every`` global steps and after the last step) fails.
+    Writes ``out = [steps taken, status, particle]`` (int64).
+    """
+    dt = prm[P.DT]
+    status = OK
+    culprit = -1
+    s = 0
+    while s < n_steps:
+        t = t_origin + (step0 + s) * dt
+        pair_bond_pass(t, pos, vel, omega, radius, mass, inertia, pair_i, pair_j, pair_hist, pair_out,
+                       bond_ij, bond_status, bond_state, bond_rep, bond_out, bond_break, prm)
+        moved = particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, pair_hist, pair_out,
+                              gptr, gcodes, bond_out, bond_status, bptr, bcodes, wall_xi, force,
+                              torque, plate_f, ref_pos, prm)
+        s += 1
+        if (step0 + s) % check_every == 0 or s == n_steps or moved > 0:
+            status, culprit = check_state(pos, vel, omega, prm)
+            if status != OK:
+                break
+        if moved > 0:
+            status = REBUILD
+            break
+    out[0] = s
+    out[1] = status
+    out[2] = culprit
+

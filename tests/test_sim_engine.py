@@ -1,0 +1,250 @@
+"""Engine physics against analytic results: Hertz impacts, incline friction, conservation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from sim.engine import BlowUpError, Engine, PlateMotion, automatic_time_step, rayleigh_time_step
+from sim.scenario import load_scenario
+
+R = 0.0015  # m, the paper's grain radius
+
+
+@pytest.fixture(scope="module")
+def base():
+    return load_scenario("quick")
+
+
+def scenario(base, **run_and_material):
+    """quick scenario with run/material/bond fields replaced (names looked up per section)."""
+    sections = {"run": {}, "material": {}, "bond": {}}
+    for key, value in run_and_material.items():
+        sec = next(s for s in sections if hasattr(getattr(base, s), key))
+        sections[sec][key] = value
+    return replace(base, **{s: replace(getattr(base, s), **kw) for s, kw in sections.items()})
+
+
+def hertz_constants(s, r1=R, r2=R):
+    mat = s.material
+    e_mod = 2 * mat.shear_modulus * (1 + mat.poisson_ratio)
+    e_star = e_mod / (2 * (1 - mat.poisson_ratio**2))
+    m1, m2 = (mat.density * 4 / 3 * math.pi * r**3 for r in (r1, r2))
+    return e_star, r1 * r2 / (r1 + r2), m1 * m2 / (m1 + m2)
+
+
+def collide(s, v0, r1=R, r2=R):
+    """Head-on impact at relative speed v0; returns (contact time s, restitution)."""
+    pos = np.array([[-r1 - 2e-6, 0.0], [r2 + 2e-6, 0.0]])
+    vel = np.array([[v0 / 2, 0.0], [-v0 / 2, 0.0]])
+    eng = Engine(s, pos, np.array([r1, r2]), velocities=vel)
+    touching = 0
+    for _ in range(200000):
+        eng.advance(1)
+        if len(eng.contacts()):
+            touching += 1
+        elif touching:
+            break
+    p = eng.particles()
+    return touching * eng.dt, (p.vx[1] - p.vx[0]) / v0
+
+
+@pytest.mark.parametrize("r2", [R, 0.7 * R])
+def test_hertz_contact_time(base, r2):
+    s = scenario(base, gravity=0.0, restitution=1.0, dt=2e-8)
+    v0 = 0.5
+    t_c, e = collide(s, v0, R, r2)
+    e_star, r_star, m_star = hertz_constants(s, R, r2)
+    expected = 2.868 * (m_star**2 / (r_star * e_star**2 * v0)) ** 0.2
+    assert t_c == pytest.approx(expected, rel=0.01)
+    assert e == pytest.approx(1.0, abs=2e-3)  # elastic: energy comes back
+
+
+@pytest.mark.parametrize("restitution", [0.3, 0.4, 0.7])
+def test_tsuji_damping_gives_the_set_restitution(base, restitution):
+    s = scenario(base, gravity=0.0, restitution=restitution, dt=1e-7)
+    for v0 in (0.05, 1.0):  # Hertz + Tsuji damping: e independent of impact speed
+        _, e = collide(s, v0)
+        assert e == pytest.approx(restitution, rel=0.02)
+
+
+def test_momentum_conserved_in_free_many_body_collision(base):
+    s = scenario(base, gravity=0.0, restitution=0.5)
+    rng = np.random.default_rng(3)
+    # a loose 6x6 lattice of mixed radii in the middle of the box, random velocities
+    g = np.stack(np.meshgrid(np.arange(6), np.arange(6)), -1).reshape(-1, 2) * 3.05e-3
+    pos = g - g.mean(0) + rng.uniform(-1e-4, 1e-4, g.shape)
+    radii = rng.uniform(0.8, 1.0, len(pos)) * R
+    vel = rng.normal(0, 0.3, pos.shape)
+    eng = Engine(s, pos, radii, velocities=vel, omega=rng.normal(0, 50, len(pos)))
+    m = s.material.density * 4 / 3 * math.pi * radii**3
+    inertia = 0.4 * m * radii**2
+
+    def momenta():
+        p = eng.particles()
+        lin = np.array([np.sum(m * p.vx), np.sum(m * p.vy)])
+        # angular momentum about the origin; positions advanced half a step to match the
+        # leapfrog velocities v_{n-1/2}
+        x, y = p.x - 0.5 * eng.dt * p.vx, p.y - 0.5 * eng.dt * p.vy
+        ang = np.sum(m * (x * p.vy - y * p.vx) + inertia * p.omega)
+        return lin, ang
+
+    lin0, ang0 = momenta()
+    eng.advance(3000)
+    assert len(eng.contacts()) > 0 or eng.kinetic_energy() > 0
+    lin1, ang1 = momenta()
+    scale = np.sum(m * np.abs(vel).sum(1))
+    assert np.allclose(lin1, lin0, atol=1e-12 * scale)
+    # rolling friction is off in a free collision only if mu_r = 0; it acts on spins alone
+    # and so changes angular momentum: check with mu_r = 0 separately
+    s0 = scenario(base, gravity=0.0, restitution=0.5, rolling_friction=0.0)
+    eng = Engine(s0, pos, radii, velocities=vel, omega=rng.normal(0, 50, len(pos)))
+    lin0, ang0 = momenta()
+    eng.advance(3000)
+    lin1, ang1 = momenta()
+    assert np.allclose(lin1, lin0, atol=1e-12 * scale)
+    assert ang1 == pytest.approx(ang0, rel=1e-6, abs=1e-15)
+
+
+def incline(s, theta_deg, grains):
+    """Grains resting on the floor under gravity tilted by theta; returns (engine, along)."""
+    th = math.radians(theta_deg)
+    eng = grains(s)
+    eng.set_gravity(s.run.gravity * math.sin(th), -s.run.gravity * math.cos(th))
+    return eng
+
+
+def one_grain(s):
+    return Engine(s, np.array([[0.0, s.box.y_floor + R - 1e-7]]), np.array([R]))
+
+
+def bonded_dimer(s):
+    y = s.box.y_floor + R - 1e-7
+    eng = Engine(s, np.array([[-R, y], [R, y]]), np.array([R, R]))
+    assert eng.form_bonds(1e-6) == 1
+    return eng
+
+
+def mean_acceleration(eng, settle=2000, steps=20000):
+    eng.advance(settle)
+    v0 = eng.particles().vx.mean()
+    eng.advance(steps)
+    return (eng.particles().vx.mean() - v0) / (steps * eng.dt)
+
+
+@pytest.mark.parametrize("theta_deg, mu", [(20.0, 0.5), (35.0, 0.5), (30.0, 0.2)])
+def test_bonded_block_sticks_below_and_slides_above_coulomb(base, theta_deg, mu):
+    # a bonded dimer lying on the floor cannot roll: it sticks when tan(theta) < mu and
+    # slides with a = g (sin - mu cos) above
+    s = scenario(base, wall_friction=mu, rolling_friction=0.0, restitution=0.3)
+    eng = incline(s, theta_deg, bonded_dimer)
+    a = mean_acceleration(eng)
+    th = math.radians(theta_deg)
+    g = s.run.gravity
+    if math.tan(th) < mu:
+        assert abs(a) < 1e-3 * g
+        assert abs(eng.particles().vx).max() < 1e-3
+    else:
+        assert a == pytest.approx(g * (math.sin(th) - mu * math.cos(th)), rel=0.01)
+    assert eng.bond_tally() == (1, 0, 0)
+
+
+@pytest.mark.parametrize("theta_deg", [20.0, 40.0])
+def test_sphere_rolls_at_five_sevenths_or_slips(base, theta_deg):
+    # a sphere rolls without slipping when tan(theta) <= 7/2 mu (a = 5/7 g sin) and slips
+    # above (a = g (sin - mu cos)); mu = 0.1 puts the limit at 19.3 deg
+    mu = 0.1
+    s = scenario(base, wall_friction=mu, rolling_friction=0.0, restitution=0.3)
+    th = math.radians(theta_deg)
+    g = s.run.gravity
+    a = mean_acceleration(incline(s, theta_deg, one_grain))
+    if math.tan(th) <= 3.5 * mu:
+        assert a == pytest.approx(5 / 7 * g * math.sin(th), rel=0.01)
+    else:
+        assert a == pytest.approx(g * (math.sin(th) - mu * math.cos(th)), rel=0.01)
+
+
+def test_rolling_friction_brakes_a_rolling_sphere(base):
+    # rolling without slip with resistance mu_r F_n R: a = 5/7 g (sin - mu_r cos)
+    mu_r = 0.05
+    s = scenario(base, wall_friction=0.5, rolling_friction=mu_r, restitution=0.3)
+    th = math.radians(10.0)
+    a = mean_acceleration(incline(s, 10.0, one_grain))
+    assert a == pytest.approx(5 / 7 * s.run.gravity * (math.sin(th) - mu_r * math.cos(th)), rel=0.02)
+    # below the resistance the sphere stops and stays
+    eng = incline(s, 2.0, one_grain)
+    eng.advance(20000)
+    assert abs(eng.particles().vx[0]) < 1e-6
+
+
+def test_grain_comes_to_rest_on_the_floor_at_hertz_overlap(base):
+    s = scenario(base, restitution=0.3)
+    eng = Engine(s, np.array([[0.0, s.box.y_floor + R + 1e-4]]), np.array([R]))
+    eng.advance(int(0.05 / eng.dt))
+    p = eng.particles()
+    e_star, _, m = hertz_constants(s)
+    m = s.material.density * 4 / 3 * math.pi * R**3
+    # static Hertz overlap against the wall: m g = 4/3 E* sqrt(R) delta^1.5
+    delta = (m * s.run.gravity / (4 / 3 * e_star * math.sqrt(R))) ** (2 / 3)
+    assert p.y[0] == pytest.approx(s.box.y_floor + R - delta, abs=1e-3 * delta)
+    assert abs(p.vy[0]) < 1e-6
+
+
+def test_determinism_same_inputs_same_arrays(base):
+    rng = np.random.default_rng(5)
+    y0 = base.box.y_floor
+    pos = np.stack([rng.uniform(-0.02, 0.02, 60), rng.uniform(y0 + 0.002, y0 + 0.03, 60)], 1)
+    keep = np.ones(60, bool)
+    for a in range(60):  # drop overlapping starts
+        d = np.hypot(*(pos[:a] - pos[a]).T)
+        keep[a] = not np.any(d[keep[:a]] < 2.1 * R)
+    pos = pos[keep]
+    runs = []
+    for _ in range(2):
+        eng = Engine(base, pos, np.full(len(pos), R))
+        eng.advance(3000)
+        runs.append((eng.state(), eng.contacts()))
+    (s1, c1), (s2, c2) = runs
+    for k in s1:
+        assert np.array_equal(s1[k], s2[k]), k
+    assert np.array_equal(c1.fn, c2.fn) and np.array_equal(c1.i, c2.i)
+
+
+def test_time_step_is_the_smaller_of_rayleigh_and_bond_limits(base):
+    s = scenario(base, dt=0.0)
+    m = s.material
+    t_r = rayleigh_time_step(R, m.density, m.shear_modulus, m.poisson_ratio)
+    assert t_r == pytest.approx(1.042e-5, rel=1e-3)
+    # quick: bonds scaled 100x down, the Hertz limit rules
+    assert automatic_time_step(s, np.array([R])) == pytest.approx(s.run.dt_safety * t_r)
+    # table 2 as printed: the bond normal spring rules, sqrt(m / (k_n A))
+    stiff = replace(s, bond=replace(s.bond, stiffness_scale=1.0))
+    mass = m.density * 4 / 3 * math.pi * R**3
+    t_b = math.sqrt(mass / (1670e9 * math.pi * 0.0008**2 * 0.4 / 0.4))
+    got = automatic_time_step(stiff, np.array([R]))
+    assert got < s.run.dt_safety * t_b * 1.0001
+    assert Engine(stiff, np.array([[0.0, 0.0]]), np.array([R])).dt == got
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(positions=np.zeros((3, 3)), radii=np.full(3, R)), "positions must have shape"),
+    (dict(positions=np.zeros((3, 2)), radii=np.full(2, R)), "radii must have shape"),
+    (dict(positions=np.zeros((1, 2)), radii=np.array([-R])), "radii must all be > 0"),
+    (dict(positions=np.array([[np.nan, 0.0]]), radii=np.array([R])), "non-finite"),
+    (dict(positions=np.array([[-0.0995, 0.0]]), radii=np.array([R])), "beyond a wall"),
+    (dict(positions=np.zeros((1, 2)), radii=np.array([R]), fixed=np.zeros(2, bool)), "fixed must have shape"),
+])
+def test_construction_errors_are_clear(base, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        Engine(base, **kwargs)
+
+
+def test_blow_up_is_reported_with_step_and_time(base):
+    # a time step 50x the stable one: two overlapping grains explode
+    s = scenario(base, dt=1e-4, gravity=0.0)
+    eng = Engine(s, np.array([[0.0, 0.0], [2 * R - 2e-4, 0.0]]), np.array([R, R]))
+    with pytest.raises(BlowUpError, match=r"blew up at step \d+ \(t = .*smaller time step"):
+        eng.advance(1000)
