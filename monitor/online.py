@@ -26,13 +26,14 @@ Examples
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import sys
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
-from typing import Any, Protocol, TextIO
+from typing import IO, Any, Protocol, TextIO
 
 import igraph as ig
 import numpy as np
@@ -444,35 +445,65 @@ class McapSink:
 
 
 class LagMeter:
-    """Says when the monitor falls behind a live writer, from each frame's wall-clock write time.
+    """Estimates how far a live monitor is behind the writer, in frames and wall seconds.
 
-    ``written_at(record)`` returns the wall time (``time.time()`` s) the writer flushed the
-    record, or None when unknown; a frame processed more than ``tolerance`` seconds after it
-    was written is lag. The frames behind are estimated from the writer's frame rate.
+    The log holds no wall clock (same records, same bytes), so the write time of a frame is
+    estimated: a frame the reader had to *wait* for was written just before it arrived (an
+    anchor, lag 0); a frame that was already there when asked for was written, at the
+    writer's recent pace, ``(t - t_anchor) / pace`` after the last anchor. The reader waited
+    when fetching the record took longer than the quickest fetch seen lately (pure decoding)
+    by more than ``wait_margin`` seconds. No anchor yet (attached to a finished file or
+    late): no estimate, no report.
+
+    Parameters
+    ----------
+    tolerance : float, s
+        Lag above this is reported (once per episode of falling behind).
+    wait_margin : float, s
+    clock : callable returning seconds
     """
 
-    def __init__(self, written_at: Callable[[Any], float | None], tolerance: float = 0.25,
-                 clock: Callable[[], float] = time.time):
-        self.written_at, self.tolerance, self.clock = written_at, tolerance, clock
-        self._writes: list[float] = []
-        self.max_seconds = 0.0
+    def __init__(self, tolerance: float = 0.25, wait_margin: float = 0.001,
+                 clock: Callable[[], float] = time.monotonic):
+        self.tolerance, self.wait_margin, self.clock = tolerance, wait_margin, clock
+        self._fetch_min: list[float] = []
+        self._anchors: list[tuple[float, float]] = []  # (t, wall time written)
         self._reported = False
+        self.max_seconds = 0.0
+        self.max_frames = 0
 
-    def check(self, frame: Frame) -> LagEvent | None:
-        w = self.written_at(frame)
-        if w is None:
+    def _written(self, t: float) -> tuple[float, float] | None:
+        """(estimated wall time frame t was written, writer's frames per wall second)."""
+        if not self._anchors:
             return None
-        self._writes.append(w)
-        lag = self.clock() - w
-        self.max_seconds = max(self.max_seconds, lag)
-        behind = lag > self.tolerance
-        if behind and not self._reported:
+        t0, w0 = self._anchors[-1]
+        if len(self._anchors) >= 2:
+            t_a, w_a = self._anchors[max(0, len(self._anchors) - 20)]
+            pace = (t0 - t_a) / (w0 - w_a) if w0 > w_a else math.inf
+        else:
+            pace = math.inf
+        return (w0 + (t - t0) / pace if pace > 0 else w0), pace
+
+    def arrived(self, frame: Frame, fetch_seconds: float, arrived_at: float) -> None:
+        """Note that ``frame`` came out of the reader after ``fetch_seconds`` of waiting."""
+        self._fetch_min = (self._fetch_min + [fetch_seconds])[-50:]
+        if fetch_seconds > min(self._fetch_min) + self.wait_margin or len(self._fetch_min) == 1:
+            self._anchors = (self._anchors + [(frame.t, arrived_at)])[-20:]
+
+    def processed(self, frame: Frame, frame_interval: float) -> LagEvent | None:
+        """After processing ``frame``: a LagEvent when newly behind by more than the tolerance."""
+        est = self._written(frame.t)
+        if est is None:
+            return None
+        written_at, pace = est
+        lag = max(0.0, self.clock() - written_at)
+        frames = int(lag * pace / frame_interval) if math.isfinite(pace) and frame_interval > 0 else 0
+        self.max_seconds, self.max_frames = max(self.max_seconds, lag), max(self.max_frames, frames)
+        if lag > self.tolerance and not self._reported:
             self._reported = True
-            recent = self._writes[-50:]
-            rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
-            return LagEvent(frame.t, frame.index, int(round(lag * rate)), lag)
-        if not behind:
-            self._reported = False  # caught up: report again next time it falls behind
+            return LagEvent(frame.t, frame.index, frames, lag)
+        if lag <= self.tolerance / 2:
+            self._reported = False  # caught up: say so again the next time it falls behind
         return None
 
 
@@ -481,14 +512,26 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
     """Feed every record to the monitor, every event to every sink; return the summary.
 
     The summary is written to the sinks and the sinks are closed at the end, also when the
-    records end early (a crashed or truncated log) or a sink fails.
+    records end early (a crashed or truncated log) or a sink fails. With ``lag``, the time
+    spent waiting for each record is measured and lag events are added (wall-clock only:
+    metrics, alarms and summary never depend on it).
     """
     sinks = list(sinks)
+    frame_interval = monitor.scenario.run.frame_interval
+    iterator = iter(records)
     try:
-        for record in records:
+        while True:
+            fetch = time.monotonic()
+            try:
+                record = next(iterator)
+            except StopIteration:
+                break
+            if lag is not None and isinstance(record, Frame):
+                now = time.monotonic()
+                lag.arrived(record, now - fetch, now)
             events = monitor.process(record)
             if lag is not None and isinstance(record, Frame):
-                late = lag.check(record)
+                late = lag.processed(record, frame_interval)
                 if late is not None:
                     events.append(late)
             for event in events:
@@ -501,3 +544,37 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
     finally:
         for sink in sinks:
             sink.close()
+
+
+def open_records(source: str, follow: bool = False, stdin: IO[bytes] | None = None,
+                 stall_timeout: float | None = None, wait_timeout: float | None = None):
+    """Records of a log through :mod:`sim.log` and its scenario.
+
+    Parameters
+    ----------
+    source : str
+        Path of the log, or ``"-"`` for a stream on ``stdin``.
+    follow : bool
+        Follow a log still being written (ends on its end marker or when the writer is gone).
+
+    Returns
+    -------
+    (records, scenario)
+        An iterator of records and the :class:`Scenario` (the default one when the log has
+        no record at all, so there is nothing to monitor).
+    """
+    from sim.log import follow_log, open_log, read_stream
+
+    if source == "-":
+        reader = read_stream(stdin if stdin is not None else sys.stdin.buffer)
+    elif follow:
+        reader = follow_log(source, stall_timeout=stall_timeout, wait_timeout=wait_timeout)
+    else:
+        log = open_log(source)
+        return log.records(), Scenario.from_dict(log.scenario)
+    # followers and streams know the scenario once the first record is out
+    first = next(reader, None)
+    if first is None:
+        scenario = Scenario.from_dict(getattr(reader, "scenario", {}) or {})
+        return iter(()), scenario
+    return itertools.chain([first], reader), Scenario.from_dict(reader.scenario)

@@ -1,0 +1,76 @@
+"""``slopewatch monitor``: a thin click wrapper over :mod:`monitor.online`.
+
+The library is imported inside the command body so ``--help`` stays instant.
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+
+import click
+
+
+@click.command()
+@click.argument("log", metavar="LOG|-")
+@click.option("--follow", is_flag=True, help="Attach to a log still being written; end on its end "
+              "marker or when the writer is gone.")
+@click.option("--json", "as_json", is_flag=True, help="JSON lines (type = metrics, alarm, lag, summary).")
+@click.option("--metrics-out", type=click.Path(dir_okay=False), help="Write all metrics to this Parquet file.")
+@click.option("--mcap-out", type=click.Path(dir_okay=False), help="Write metrics and alarms as JSON MCAP channels.")
+@click.option("--edge-rule", default="persistent", show_default=True,
+              help="all | compressive | strong | bonds | persistent | persistent:K")
+@click.option("--regions", "regions_file", type=click.Path(dir_okay=False),
+              help="TOML file of region polygons in mm (default: the five regions I-V).")
+@click.option("--membership", type=click.Choice(["initial", "current"]), default="initial", show_default=True,
+              help="A grain's region: where it was in the first frame, or where it is now.")
+@click.option("--every", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Text output: print the alarm region's metrics every N frames.")
+@click.option("--stall-timeout", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="--follow: give up when the log has not grown for this many seconds.")
+def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file, membership, every,
+            stall_timeout):
+    """Follow a frame log, print force-chain metrics and raise the instability alarm.
+
+    LOG is a log file (finished, crashed, or with --follow still being written) or - for a
+    stream on stdin. Ends with a summary: the alarm time beside the E velocity peak time.
+    """
+    from sim.log import LogFormatError
+
+    from .detectors import JumpDetector
+    from .network import make_edge_rule
+    from .online import (JsonLinesSink, LagMeter, McapSink, Monitor, MonitorError, ParquetSink,
+                         TextSink, open_records, run)
+    from .regions import RegionError, default_regions, load_regions
+
+    if log == "-" and follow:
+        raise click.UsageError("--follow needs a file; a stream on stdin is followed anyway")
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        click.echo(f"warning: {message}", err=True)
+
+    try:
+        rule = make_edge_rule(edge_rule)
+        layout = load_regions(regions_file) if regions_file else None
+        with warnings.catch_warnings():
+            warnings.showwarning = show
+            records, scenario = open_records(log, follow=follow, stdin=click.get_binary_stream("stdin"),
+                                             stall_timeout=stall_timeout)
+            mon = Monitor(scenario, edge_rule=rule, regions=layout or default_regions(scenario),
+                          membership=membership, detector_factory=JumpDetector)
+            out = click.get_text_stream("stdout")
+            sinks = [JsonLinesSink(out) if as_json else TextSink(out, region=mon.layout.alarm_region, every=every)]
+            if metrics_out:
+                sinks.append(ParquetSink(metrics_out))
+            if mcap_out:
+                sinks.append(McapSink(mcap_out))
+            run(records, mon, sinks, lag=LagMeter() if (follow or log == "-") else None)
+    except (LogFormatError, RegionError, MonitorError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from None
+    except FileNotFoundError as exc:
+        name = exc.filename or log
+        raise click.ClickException(f"{name}: no such log file") from None
+    except BrokenPipeError:  # pragma: no cover - e.g. `| head`
+        sys.exit(0)
+    except OSError as exc:
+        raise click.ClickException(f"{exc.filename or log}: {exc.strerror or exc}") from None
