@@ -1,0 +1,189 @@
+"""Replay a finished or crashed log through the same monitor code as a live run.
+
+:func:`replay_log` reads the log with :func:`sim.log.open_log`, feeds every record to a
+:class:`monitor.online.Monitor` via :func:`monitor.online.run` (the function the live monitor
+uses), and on the side keeps what the macro-response analysis needs (E probe, plate, bond
+breaks, the first and last frames and a few snapshots). Same log -> same metrics and alarm as
+the live run, to the last digit, because it is the same code on the same records.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Iterator, Sequence
+
+from monitor.online import Monitor, MetricsEvent, Summary, metrics_table, run
+from sim.frame import BondBreak, Frame, PlateSample, ProbeSample
+from sim.log import open_log
+from sim.scenario import Scenario
+
+from .response import SlipSurface, slip_surface
+
+
+@dataclass
+class ReplayResult:
+    """Everything a replay produced.
+
+    ``summary`` is the monitor's; ``metrics`` one row per region per frame (a pyarrow
+    table); ``snapshots`` maps requested times (s) to the first frame at or after them.
+    """
+
+    path: Path
+    scenario: Scenario
+    summary: Summary
+    metrics: Any
+    probe: list[ProbeSample]
+    plate: list[PlateSample]
+    breaks: list[BondBreak]
+    first_frame: Frame | None
+    last_frame: Frame | None
+    snapshots: dict[float, Frame] = field(default_factory=dict)
+    slip: SlipSurface | None = None
+
+    @property
+    def lead_time_s(self) -> float | None:
+        """E peak time minus alarm *detection* time, s: positive = a true early warning."""
+        s = self.summary
+        if s.alarm_detected_time_s is None or s.e_peak_time_s is None:
+            return None
+        return s.e_peak_time_s - s.alarm_detected_time_s
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``slopewatch replay --json`` summary (SI units)."""
+        s = self.summary
+        return {
+            "log": str(self.path),
+            "frames": s.frames,
+            "alarm_time_s": s.alarm_time_s,
+            "alarm_detected_time_s": s.alarm_detected_time_s,
+            "detection_delay_s": (None if s.alarm_time_s is None else s.alarm_detected_time_s - s.alarm_time_s),
+            "e_peak_time_s": s.e_peak_time_s,
+            "e_peak_vy_m_s": s.e_peak_vy_m_s,
+            "alarm_minus_peak_s": s.alarm_minus_peak_s,
+            "lead_time_s": self.lead_time_s,
+            "slip_angle_deg": None if self.slip is None else self.slip.angle_deg,
+            "bonds_broken": s.bonds_broken,
+            "status": s.status,
+            "edge_rule": s.edge_rule,
+            "plate_x_mm": self.scenario.plate.x * 1e3,
+            "plate_position": self.scenario.plate.position,
+            "seed": self.scenario.seed,
+            "strength_reduction": self.scenario.strength_reduction,
+        }
+
+
+class _MetricsCollector:
+    """A monitor sink keeping every metrics row."""
+
+    def __init__(self) -> None:
+        self.rows: list[dict[str, Any]] = []
+
+    def write(self, event) -> None:
+        if isinstance(event, MetricsEvent):
+            d = event.to_dict()
+            d.pop("type")
+            self.rows.append(d)
+
+    def close(self) -> None:
+        pass
+
+
+def _paced(records: Iterable, speed: float | None) -> Iterator:
+    """Yield records no faster than ``speed`` x simulated time (None = as fast as possible)."""
+    if not speed:
+        yield from records
+        return
+    start = time.perf_counter()
+    t0 = None
+    for r in records:
+        if isinstance(r, Frame):
+            t0 = r.t if t0 is None else t0
+            wait = (r.t - t0) / speed - (time.perf_counter() - start)
+            if wait > 0:
+                time.sleep(wait)
+        yield r
+
+
+def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Sequence = (),
+               speed: float | None = None, snapshot_times: Sequence[float] = (),
+               slip_min_displacement: float | None = None) -> ReplayResult:
+    """Replay one log through the monitor.
+
+    Parameters
+    ----------
+    path : log file (finished or crashed; a cut-off log replays to its last complete frame)
+    monitor : a configured :class:`monitor.online.Monitor`; default one for the log's scenario
+    sinks : extra monitor sinks (text, JSON lines, Parquet, MCAP), as for the live monitor
+    speed : pace at this many times simulated time; None = as fast as possible
+    snapshot_times : times (s) at which to keep a frame (velocity-field figures)
+    slip_min_displacement : m; a grain moved more than this belongs to the sliding mass;
+        default half a grain diameter
+
+    Returns
+    -------
+    ReplayResult
+    """
+    path = Path(path)
+    probe: list[ProbeSample] = []
+    plate: list[PlateSample] = []
+    breaks: list[BondBreak] = []
+    frames: dict[str, Frame] = {}
+    snapshots: dict[float, Frame] = {}
+    pending = sorted(snapshot_times)
+
+    with open_log(path) as log:
+        scenario = Scenario.from_dict(log.scenario)
+        mon = monitor if monitor is not None else Monitor(scenario)
+        collector = _MetricsCollector()
+
+        def tap(records: Iterable) -> Iterator:
+            for r in records:
+                if isinstance(r, Frame):
+                    frames.setdefault("first", r)
+                    frames["last"] = r
+                    while pending and r.t >= pending[0] - 1e-12:
+                        snapshots[pending.pop(0)] = r
+                elif isinstance(r, ProbeSample):
+                    probe.append(r)
+                elif isinstance(r, PlateSample):
+                    plate.append(r)
+                elif isinstance(r, BondBreak):
+                    breaks.append(r)
+                yield r
+
+        summary = run(_paced(tap(log.records()), speed), mon, [collector, *sinks])
+
+    first, last = frames.get("first"), frames.get("last")
+    slip = None
+    if first is not None and last is not None:
+        d = scenario.pile.particle_diameter
+        slip = find_slip(scenario, first, last,
+                         min_displacement=slip_min_displacement if slip_min_displacement is not None else d / 2)
+    return ReplayResult(path=path, scenario=scenario, summary=summary, metrics=metrics_table(collector.rows),
+                        probe=probe, plate=plate, breaks=breaks, first_frame=first, last_frame=last,
+                        snapshots=snapshots, slip=slip)
+
+
+def find_slip(scenario: Scenario, first: Frame, last: Frame, *, min_displacement: float) -> SlipSurface | None:
+    """The slip surface of a run, or None when the slope did not slip.
+
+    A slip needs a sliding mass that reaches the slope face: some grain that started within
+    two grain diameters of the designed face (right of the crest) moved more than
+    ``min_displacement``. Grains only squeezed under the plate (position D in the paper) do
+    not count as a slip.
+    """
+    import numpy as np
+
+    s = slip_surface(first, last, plate_right_edge=scenario.plate.x + scenario.plate.width / 2,
+                     min_displacement=min_displacement)
+    if s is None:
+        return None
+    p = first.particles
+    d = scenario.pile.particle_diameter
+    surface = np.array([scenario.surface_y(x) for x in p.x])
+    on_face = (p.x > scenario.pile.crest_x) & (surface - p.y < 2 * d)
+    if not s.sliding[p.id[on_face]].any():
+        return None
+    return s
