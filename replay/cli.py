@@ -32,8 +32,12 @@ class LazyGroup(click.Group):
 
     @staticmethod
     def _available(name: str) -> bool:
+        # The command modules import only click at the top, so this stays fast.
         module, _, attr = SUBCOMMANDS[name][0].partition(":")
-        return importlib.util.find_spec(module) is not None
+        try:
+            return hasattr(importlib.import_module(module), attr)
+        except ImportError:
+            return False
 
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         if name not in SUBCOMMANDS:
@@ -61,3 +65,7 @@ def main() -> None:
     the contact-force network at the slope top (zone II) and raises an alarm on its jump.
     """
 
+
+
+if __name__ == "__main__":  # ``python -m replay.cli``: how the demo starts the simulator process
+    main()

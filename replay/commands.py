@@ -1,0 +1,112 @@
+"""The replay-side commands of ``slopewatch``: demo, replay, validate (thin click wrappers).
+
+Libraries are imported inside the command bodies so ``slopewatch --help`` stays instant.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import click
+
+
+def _warnings_to_stderr():
+    """Show library warnings (e.g. a truncated log) as one stderr line each."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        click.echo(f"warning: {message}", err=True)
+    ctx = warnings.catch_warnings()
+    ctx.__enter__()
+    warnings.showwarning = show
+    return ctx
+
+
+@click.command()
+@click.option("--out", "folder", type=click.Path(file_okay=False, path_type=Path), default=Path("slopewatch-demo"),
+              show_default=True, help="Folder for the log, the metrics table and the figure.")
+@click.option("--scenario", default="quick", show_default=True, metavar="quick|paper|FILE",
+              help="Scenario to run (the reduced `quick` pile keeps the demo to about a minute).")
+@click.option("--plate", "position", default="B", show_default=True, metavar="A|B|C|D|X_MM",
+              help="Plate position.")
+@click.option("--seed", type=int, default=None, help="Packing seed (default: the scenario's).")
+@click.option("--every", type=click.IntRange(min=1), default=20, show_default=True,
+              help="Print zone II metrics every N frames.")
+def demo(folder: Path, scenario: str, position: str, seed: int | None, every: int) -> None:
+    """Run the built-in demo: simulate a slope, monitor it live in a second process, alarm.
+
+    The simulator runs as a child process writing a frame log; this process follows the log
+    as it grows, prints the zone II force-chain metrics and the alarm when it fires, then the
+    E velocity peak time beside the alarm time, and writes a figure.
+    """
+    from sim.scenario import ScenarioError
+
+    from .demo import run_demo
+
+    ctx = _warnings_to_stderr()
+    try:
+        run_demo(folder, scenario=scenario, position=position, seed=seed, every=every, echo=click.echo)
+    except (ScenarioError, RuntimeError, ValueError, OSError) as exc:
+        raise click.ClickException(str(exc)) from None
+    finally:
+        ctx.__exit__(None, None, None)
+
+
+@click.command()
+@click.argument("log", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--plots", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Write the run's figures (PNG and SVG) into this folder.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
+@click.option("--speed", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Pace the replay at this many times simulated time (default: as fast as possible).")
+@click.option("--edge-rule", default=None, help="Edge rule (default: the monitor's).")
+@click.option("--metrics-out", type=click.Path(dir_okay=False), default=None,
+              help="Write all metrics to this Parquet file.")
+def replay(log: Path, plots: Path | None, as_json: bool, speed: float | None, edge_rule: str | None,
+           metrics_out: str | None) -> None:
+    """Replay a finished or crashed LOG through the monitor (same code as live)."""
+    from monitor.online import Monitor, MonitorError, ParquetSink, summary_lines
+    from sim.log import LogFormatError, open_log
+    from sim.scenario import Scenario
+
+    from .session import replay_log
+
+    ctx = _warnings_to_stderr()
+    try:
+        monitor = None
+        if edge_rule is not None:
+            with open_log(log) as lf:
+                monitor = Monitor(Scenario.from_dict(lf.scenario), edge_rule=edge_rule)
+        sinks = [ParquetSink(metrics_out)] if metrics_out else []
+        result = replay_log(log, monitor=monitor, sinks=sinks, speed=speed,
+                            snapshot_times=_snapshot_times(log) if plots else ())
+        if plots:
+            from .report import run_figures
+
+            written = run_figures(result, plots)
+            click.echo(f"wrote {len(written)} figure files to {plots}", err=True)
+    except (LogFormatError, MonitorError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from None
+    finally:
+        ctx.__exit__(None, None, None)
+    if as_json:
+        click.echo(json.dumps(result.to_json()))
+    else:
+        for line in summary_lines(result.summary):
+            click.echo(line)
+        angle = result.to_json()["slip_angle_deg"]
+        click.echo(f"  slip surface {'none' if angle is None else f'{angle:.1f} deg'}, "
+                   f"lead time {_fmt_s(result.lead_time_s)}")
+
+
+def _fmt_s(v):
+    return "none" if v is None else f"{v:.4f} s"
+
+
+def _snapshot_times(log: Path) -> list[float]:
+    """The paper's Fig. 2 times scaled to the run: 20%, 60%, 80% and 100% of its duration."""
+    from sim.log import open_log
+
+    with open_log(log) as lf:
+        t0, t1 = lf.t_start or 0.0, lf.t_end or 0.0
+    return [t0 + f * (t1 - t0) for f in (0.2, 0.6, 0.8, 1.0)]

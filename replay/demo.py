@@ -1,0 +1,136 @@
+"""The demo: a simulator and a live monitor as two processes, the alarm, and a figure.
+
+:func:`run_demo` packs the built-in pile (once; cached), starts ``slopewatch sim run`` in a
+child process writing the frame log, follows that log as it grows with the same monitor code
+as ``slopewatch monitor --follow``, prints the zone II metrics as they update and the alarm
+when it fires, and at the end the E velocity peak time beside the alarm time. It writes the
+log, the metrics table and a figure into one folder.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from monitor.online import Monitor, ParquetSink, Summary, TextSink, open_records, run
+
+
+#: how long the monitor waits for the simulator to create the log, s
+_WAIT_FOR_LOG_S = 120.0
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """Where the demo wrote its files and what the monitor concluded."""
+
+    folder: Path
+    log: Path
+    metrics: Path
+    figure: list[Path]
+    summary: Summary
+
+
+def sim_command(scenario: str, position: str, seed: int | None, out: Path,
+                cache_dir: Path | None = None, extra: tuple[str, ...] = ()) -> list[str]:
+    """The child-process command line that runs the simulator (``slopewatch sim run``)."""
+    cmd = [sys.executable, "-m", "replay.cli", "sim", "run", "--scenario", scenario, "--plate", position,
+           "--out", str(out), "--quiet"]
+    if seed is not None:
+        cmd += ["--seed", str(seed)]
+    if cache_dir is not None:
+        cmd += ["--cache-dir", str(cache_dir)]
+    return cmd + list(extra)
+
+
+def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick", position: str = "B",
+             seed: int | None = None, every: int = 20, cache_dir: Path | None = None,
+             echo: Callable[[str], None] = print, stream=None) -> DemoResult:
+    """Run the demo (see the module docstring) and return where its outputs are.
+
+    Parameters
+    ----------
+    folder : output folder (created); holds ``run.mcap``, ``metrics.parquet``, ``demo.png/.svg``
+    scenario, position, seed : the run (built-in ``quick`` at plate position B by default)
+    every : print the zone II metrics every this many frames
+    """
+    from sim.packing import load_or_build_pile
+    from sim.scenario import load_scenario
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    log_path, metrics_path = folder / "run.mcap", folder / "metrics.parquet"
+    for stale in (log_path, metrics_path):
+        stale.unlink(missing_ok=True)
+
+    s = load_scenario(scenario).with_overrides(seed=seed, plate_position=position)
+    echo(f"slopewatch demo: scenario {s.name!r}, plate at {position} (x = {s.plate.x * 1e3:.1f} mm), "
+         f"seed {s.seed}, {s.run.duration:.2f} s of loading at {s.plate.speed * 1e3:.1f} mm/s")
+    echo("packing the settled, bonded pile (cached after the first run) ...")
+    pile = load_or_build_pile(s, cache_dir)
+    echo(f"  {pile.facts['particles']} grains, {pile.facts['bonds_intact']} bonds"
+         f"{' (from the cache)' if pile.facts['cached'] else ''}")
+
+    echo(f"starting the simulator (child process) -> {log_path}")
+    child = subprocess.Popen(sim_command(scenario, position, s.seed, log_path, cache_dir),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        echo("monitor attached; zone II metrics as frames arrive (<k> avg degree, C clustering, "
+             "L avg shortest path):")
+        try:
+            records, log_scenario = open_records(str(log_path), follow=True, wait_timeout=_WAIT_FOR_LOG_S)
+        except FileNotFoundError:
+            records = None
+        if records is not None:
+            mon = Monitor(log_scenario)
+            summary = run(records, mon, [TextSink(stream, region=mon.layout.alarm_region, every=every),
+                                         ParquetSink(metrics_path)])
+    finally:
+        _, err = child.communicate()
+    if child.returncode != 0 or records is None:
+        last = (err.decode(errors="replace").strip().splitlines() or ["(no message)"])[-1]
+        raise RuntimeError(f"the simulator failed (exit {child.returncode}): {last}")
+
+    figure = demo_figure(log_path, metrics_path, summary, folder / "demo")
+    echo(f"E probe peak downward velocity at {_t(summary.e_peak_time_s)}; "
+         f"alarm onset at {_t(summary.alarm_time_s)} (detected {_t(summary.alarm_detected_time_s)})")
+    echo(f"wrote {log_path}, {metrics_path}, {figure[0]}")
+    return DemoResult(folder=folder, log=log_path, metrics=metrics_path, figure=figure, summary=summary)
+
+
+def _t(v: float | None) -> str:
+    return "none" if v is None else f"{v:.3f} s"
+
+
+def demo_figure(log_path: Path, metrics_path: Path, summary: Summary, stem: Path) -> list[Path]:
+    """E probe velocity (top) and zone II average shortest path (bottom), alarm and peak marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pyarrow.parquet as pq
+
+    from sim.frame import ProbeSample
+    from sim.log import open_log
+
+    from . import figures
+    from .response import e_probe_series
+
+    with open_log(log_path) as log:
+        t, _, vy = e_probe_series(log.scalars(ProbeSample))
+    table = pq.read_table(metrics_path).to_pydict()
+    region = summary.alarm_region
+    rows = [k for k, r in enumerate(table["region"]) if r == region]
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, layout="constrained")
+    figures.plot_e_velocity(t, vy, label="E probe", alarm_time=summary.alarm_time_s,
+                            peak_time=summary.e_peak_time_s, ax=ax1)
+    figures.plot_metric({f"zone {region}": ([table["t"][k] for k in rows],
+                                            [table["avg_shortest_path"][k] for k in rows])},
+                        metric="average shortest path", alarm_time=summary.alarm_time_s,
+                        peak_time=summary.e_peak_time_s, ax=ax2)
+    fig.suptitle("slopewatch demo: the alarm against the slope-top velocity peak")
+    files = figures.save(fig, stem)
+    plt.close(fig)
+    return files
