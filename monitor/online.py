@@ -17,11 +17,11 @@ Examples
 >>> from monitor.synthetic import crack_run
 >>> s = load_scenario("paper")
 >>> mon = Monitor(s)
->>> events = [e for r in crack_run(s, frames=100, crack_frame=60) for e in mon.process(r)]
+>>> events = [e for r in crack_run(s, frames=32, crack_frame=25) for e in mon.process(r)]
 >>> [(a.region, a.alarm.onset_index) for a in events if a.type == "alarm"]
-[('II', 60)]
+[('II', 25)]
 >>> mon.summary().alarm_time_s, mon.summary().e_peak_time_s
-(0.06, 0.065)
+(0.025, 0.03)
 """
 
 from __future__ import annotations
@@ -473,16 +473,15 @@ class LagMeter:
         self.max_frames = 0
 
     def _written(self, t: float) -> tuple[float, float] | None:
-        """(estimated wall time frame t was written, writer's frames per wall second)."""
-        if not self._anchors:
+        """(estimated wall time frame t was written, writer's sim seconds per wall second)."""
+        if len(self._anchors) < 2:
             return None
         t0, w0 = self._anchors[-1]
-        if len(self._anchors) >= 2:
-            t_a, w_a = self._anchors[max(0, len(self._anchors) - 20)]
-            pace = (t0 - t_a) / (w0 - w_a) if w0 > w_a else math.inf
-        else:
-            pace = math.inf
-        return (w0 + (t - t0) / pace if pace > 0 else w0), pace
+        t_a, w_a = self._anchors[0]
+        if w0 <= w_a or t0 <= t_a:
+            return None
+        pace = (t0 - t_a) / (w0 - w_a)
+        return w0 + (t - t0) / pace, pace
 
     def arrived(self, frame: Frame, fetch_seconds: float, arrived_at: float) -> None:
         """Note that ``frame`` came out of the reader after ``fetch_seconds`` of waiting."""
@@ -497,7 +496,7 @@ class LagMeter:
             return None
         written_at, pace = est
         lag = max(0.0, self.clock() - written_at)
-        frames = int(lag * pace / frame_interval) if math.isfinite(pace) and frame_interval > 0 else 0
+        frames = int(round(lag * pace / frame_interval)) if frame_interval > 0 else 0
         self.max_seconds, self.max_frames = max(self.max_seconds, lag), max(self.max_frames, frames)
         if lag > self.tolerance and not self._reported:
             self._reported = True

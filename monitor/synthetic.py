@@ -147,3 +147,62 @@ def crack_run(scenario: Scenario, frames: int = 120, crack_frame: int = 80, flic
         vy = -0.05 if k == crack_frame + 5 else -0.001 * rng.random()
         yield ProbeSample(t=t, vx=0.0, vy=vy, n=10)
     yield RunEnd(t=(frames - 1) * frame_interval, frames=frames, status="finished")
+
+
+def write_crack_log(target, scenario: Scenario, pace: float | None = None, on_frame=None, **kwargs) -> int:
+    """Write :func:`crack_run` as a frame log through :class:`sim.log.LogWriter`.
+
+    Parameters
+    ----------
+    target : path, ``"-"`` or binary file
+    pace : float, optional
+        Wall seconds between frames (a stand-in for the simulator's speed); None = no wait.
+    on_frame : callable(frame, wall_time), optional
+        Called right after each frame is flushed (``time.time()``), e.g. to log flush times.
+    **kwargs
+        Passed to :func:`crack_run`.
+
+    Returns
+    -------
+    int
+        Frames written.
+    """
+    import time
+
+    from sim.log import LogWriter
+
+    frames = 0
+    with LogWriter(target, scenario.to_dict(), "synthetic") as writer:
+        for record in crack_run(scenario, **kwargs):
+            if isinstance(record, Frame) and pace:
+                time.sleep(pace)
+            writer.write_record(record)
+            if isinstance(record, Frame):
+                frames += 1
+                if on_frame is not None:
+                    on_frame(record, time.time())
+    return frames
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m monitor.synthetic OUT [PACE_S] [FRAMES] [CRACK_FRAME]``: write a crack log
+    (a writer process for live tests and the latency benchmark); prints ``index wall_time``
+    per flushed frame on stderr."""
+    import sys
+
+    from sim.scenario import load_scenario
+
+    args = sys.argv[1:] if argv is None else argv
+    pace = float(args[1]) if len(args) > 1 else None
+    frames = int(args[2]) if len(args) > 2 else 120
+    crack = int(args[3]) if len(args) > 3 else 80
+
+    def note(frame, wall):
+        print(f"{frame.index} {wall:.6f}", file=sys.stderr, flush=True)
+
+    write_crack_log(args[0], load_scenario("paper"), pace=pace, on_frame=note, frames=frames,
+                    crack_frame=crack)
+
+
+if __name__ == "__main__":
+    main()

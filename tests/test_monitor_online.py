@@ -1,0 +1,250 @@
+"""The online loop on synthetic record streams, its sinks, and live == offline."""
+
+import io
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from monitor.detectors import JumpDetector
+from monitor.metrics import networkx_metrics
+from monitor.online import (AlarmEvent, JsonLinesSink, LagMeter, McapSink, MetricsEvent, Monitor,
+                            MonitorError, ParquetSink, TextSink, open_records, run)
+from monitor.synthetic import crack_run, hex_pile_frame, write_crack_log
+from sim.frame import Frame, ProbeSample, RunEnd
+from sim.scenario import load_scenario
+
+FRAMES, CRACK = 40, 28
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("paper")
+
+
+@pytest.fixture(scope="module")
+def records(scenario):
+    return list(crack_run(scenario, frames=FRAMES, crack_frame=CRACK, seed=2))
+
+
+@pytest.fixture(scope="module")
+def log_path(tmp_path_factory, scenario):
+    path = tmp_path_factory.mktemp("logs") / "crack.mcap"
+    write_crack_log(path, scenario, frames=FRAMES, crack_frame=CRACK, seed=2)
+    return path
+
+
+def all_events(mon, records):
+    return [e for r in records for e in mon.process(r)]
+
+
+def test_crack_raises_one_alarm_at_its_onset(scenario, records):
+    mon = Monitor(scenario)
+    events = all_events(mon, records)
+    alarms = [e for e in events if isinstance(e, AlarmEvent)]
+    assert len(alarms) == 1
+    a = alarms[0]
+    assert (a.region, a.metric, a.alarm.onset_index, a.alarm.direction) == ("II", "avg_shortest_path", CRACK, "increase")
+    s = mon.summary()
+    assert s.frames == FRAMES and s.status == "finished"
+    assert s.alarm_time_s == pytest.approx(CRACK * 1e-3)
+    assert s.alarm_detected_time_s == pytest.approx((CRACK + 2) * 1e-3)
+    assert s.e_peak_time_s == pytest.approx((CRACK + 5) * 1e-3) and s.e_peak_vy_m_s == -0.05
+    assert s.alarm_minus_peak_s == pytest.approx(-5e-3)
+    # one metrics event per region per frame, in layout order
+    metrics = [e for e in events if isinstance(e, MetricsEvent)]
+    assert len(metrics) == 5 * FRAMES
+    assert [e.region for e in metrics[:5]] == ["I", "II", "III", "IV", "V"]
+
+
+def test_no_alarm_without_the_crack(scenario):
+    recs = crack_run(scenario, frames=FRAMES, crack_frame=10**6, seed=4, n_particles=700, contacts=1500)
+    mon = Monitor(scenario)
+    assert not [e for e in all_events(mon, recs) if isinstance(e, AlarmEvent)]
+    assert mon.summary().alarm_time_s is None
+
+
+def test_frame_metrics_equal_networkx(scenario):
+    frame = hex_pile_frame(scenario, n_particles=1000, contacts=2100, seed=5)
+    mon = Monitor(scenario, edge_rule="all")
+    events = mon.process(frame)
+    edges = mon.edge_rule.edges(frame.contacts)
+    masks = mon.layout.masks(frame.particles.x, frame.particles.y)
+    for event, mask in zip(events, masks):
+        members = np.flatnonzero(mask)
+        local = np.full(len(mask), -1)
+        local[members] = np.arange(len(members))
+        sel = mask[edges[:, 0]] & mask[edges[:, 1]]
+        ref = networkx_metrics(len(members), np.column_stack((local[edges[sel, 0]], local[edges[sel, 1]])))
+        for k, v in ref.to_dict().items():
+            assert getattr(event.metrics, k) == pytest.approx(v, rel=1e-10, nan_ok=True), (event.region, k)
+
+
+def test_unchanged_regions_keep_their_values(scenario):
+    f = hex_pile_frame(scenario, n_particles=400, contacts=900, seed=1)
+    mon = Monitor(scenario, edge_rule="all")
+    first = mon.process(f)
+    again = mon.process(Frame(1, 0.001, f.particles, f.contacts))
+    assert all(e.recomputed for e in first) and not any(e.recomputed for e in again)
+    assert [e.metrics for e in first] == [e.metrics for e in again]
+    # drop one contact inside region V only: V is recomputed, the others are not
+    v = mon.layout.masks(f.particles.x, f.particles.y)[4]
+    k = int(np.flatnonzero(v[f.contacts.i] & v[f.contacts.j])[0])
+    keep = np.arange(len(f.contacts)) != k
+    c = type(f.contacts).from_arrays(**{n: getattr(f.contacts, n)[keep] for n in
+                                        ("i", "j", "fn", "fn_contact", "fn_bond", "ft", "bonded")})
+    third = mon.process(Frame(2, 0.002, f.particles, c))
+    assert [e.recomputed for e in third] == [False, False, False, False, True]
+
+
+def test_frames_must_not_repeat(scenario):
+    f = hex_pile_frame(scenario, n_particles=200, contacts=400)
+    mon = Monitor(scenario)
+    mon.process(f)
+    with pytest.raises(MonitorError, match="must not repeat"):
+        mon.process(f)
+
+
+def test_settings_are_checked(scenario):
+    with pytest.raises(MonitorError):
+        Monitor(scenario, watch=[("VI", "avg_shortest_path")])
+    with pytest.raises(MonitorError):
+        Monitor(scenario, watch=[("II", "diameter")])
+    with pytest.raises(ValueError):
+        Monitor(scenario, edge_rule="nope")
+
+
+def test_other_metrics_can_be_watched(scenario, records):
+    mon = Monitor(scenario, watch=[("II", "avg_shortest_path"), ("II", "efficiency")],
+                  detector_factory=lambda: JumpDetector(direction="both"))
+    alarms = [e for e in all_events(mon, records) if isinstance(e, AlarmEvent)]
+    assert {a.metric for a in alarms} <= {"avg_shortest_path", "efficiency"}
+    assert mon.summary().alarm_metric == "avg_shortest_path"
+
+
+def test_current_membership_runs(scenario, records):
+    mon = Monitor(scenario, membership="current")
+    events = all_events(mon, records[:10])
+    assert len([e for e in events if isinstance(e, MetricsEvent)]) == 5 * 5
+
+
+def test_sinks(scenario, records, tmp_path):
+    text, lines = io.StringIO(), io.StringIO()
+    parquet = tmp_path / "m.parquet"
+    mcap = tmp_path / "m.mcap"
+    summary = run(records, Monitor(scenario),
+                  [TextSink(text), JsonLinesSink(lines), ParquetSink(parquet), McapSink(mcap)])
+    out = text.getvalue()
+    assert "ALARM" in out and "region II" in out and "delay 2.0 ms" in out and "summary:" in out
+    parsed = [json.loads(s) for s in lines.getvalue().splitlines()]
+    assert {p["type"] for p in parsed} == {"metrics", "alarm", "summary"}
+    assert parsed[-1]["type"] == "summary" and parsed[-1]["alarm_time_s"] == summary.alarm_time_s
+    alarm = next(p for p in parsed if p["type"] == "alarm")
+    assert set(alarm) >= {"onset_time_s", "detected_time_s", "region", "metric", "before", "after"}
+    assert set(parsed[0]) >= {"t", "region", "avg_degree", "clustering", "avg_shortest_path", "nodes",
+                              "edges", "components", "efficiency"}
+    import pyarrow.parquet as pq
+    table = pq.read_table(parquet)
+    assert table.num_rows == 5 * FRAMES
+    meta = json.loads(table.schema.metadata[b"slopewatch.monitor"])
+    assert meta["alarms"][0]["onset_time_s"] == summary.alarm_time_s
+    rows = table.to_pydict()
+    ii = [v for v, r in zip(rows["avg_shortest_path"], rows["region"]) if r == "II"]
+    assert ii == [p["avg_shortest_path"] for p in parsed
+                                       if p["type"] == "metrics" and p["region"] == "II"]
+    raw = mcap.read_bytes()
+    assert raw.startswith(b"\x89MCAP0\r\n") and b"/monitor/metrics/II" in raw and b"/monitor/alarm" in raw
+
+
+def test_json_nan_becomes_null(scenario):
+    # a frame with no contacts: path lengths are NaN
+    f = hex_pile_frame(scenario, n_particles=50, contacts=0)
+    buf = io.StringIO()
+    run([f], Monitor(scenario), [JsonLinesSink(buf)])
+    first = json.loads(buf.getvalue().splitlines()[0])
+    assert first["avg_shortest_path"] is None and first["edges"] == 0
+
+
+def test_run_closes_sinks_when_a_record_is_bad(scenario):
+    closed = []
+
+    class Probe:
+        def write(self, event):
+            pass
+
+        def close(self):
+            closed.append(True)
+
+    f = hex_pile_frame(scenario, n_particles=50, contacts=60)
+    with pytest.raises(MonitorError):
+        run([f, f], Monitor(scenario), [Probe()])
+    assert closed == [True]
+
+
+def test_e_peak_is_the_most_negative_vy(scenario):
+    mon = Monitor(scenario)
+    for t, vy in [(0.1, -0.01), (0.2, -0.03), (0.3, 0.05), (0.4, -0.03)]:
+        mon.process(ProbeSample(t=t, vx=0.0, vy=vy, n=3))
+    mon.process(RunEnd(t=0.4, frames=0, status="error", message="x"))
+    s = mon.summary()
+    assert (s.e_peak_time_s, s.e_peak_vy_m_s, s.status, s.alarm_time_s) == (0.2, -0.03, "error", None)
+
+
+def test_lag_meter_reports_falling_behind_once():
+    clock = [0.0]
+    meter = LagMeter(tolerance=0.25, clock=lambda: clock[0])
+
+    def frame(k):
+        return Frame(k, k * 0.01, None, None)
+
+    # frames 0-9 arrive after waiting (anchors), written 0.1 s apart: pace 0.1 sim-s per s
+    for k in range(10):
+        clock[0] = k * 0.1
+        meter.arrived(frame(k), 0.05 + 0.01 * (k % 3), clock[0])  # waits vary
+        assert meter.processed(frame(k), 0.01) is None
+    # from frame 10 on the monitor takes 0.2 s per frame and never waits
+    events = []
+    for k in range(10, 20):
+        clock[0] += 0.2
+        meter.arrived(frame(k), 0.0, clock[0])
+        e = meter.processed(frame(k), 0.01)
+        events += [e] if e else []
+    assert len(events) == 1
+    lag = events[0]
+    # frame k was written at 0.9 + (k - 9) * 0.1; processed at 0.9 + (k - 9) * 0.2
+    k = lag.frame
+    assert lag.seconds == pytest.approx((k - 9) * 0.1) and lag.seconds > 0.25
+    assert lag.frames == round(lag.seconds / 0.1)
+
+
+def events_json(lines):
+    return [json.loads(s) for s in lines.splitlines() if json.loads(s)["type"] != "lag"]
+
+
+def test_offline_file_stream_and_live_follow_are_identical(scenario, log_path, tmp_path):
+    def monitored(records, scen):
+        buf = io.StringIO()
+        run(records, Monitor(scen), [JsonLinesSink(buf)])
+        return events_json(buf.getvalue())
+
+    offline = monitored(*open_records(str(log_path)))
+    assert offline == monitored(*open_records("-", stdin=io.BytesIO(log_path.read_bytes())))
+    # live: a writer in another process, paced, while we follow the growing file
+    live_path = tmp_path / "live.mcap"
+    writer = subprocess.Popen([sys.executable, "-m", "monitor.synthetic", str(live_path), "0.005",
+                               str(FRAMES), str(CRACK)], stderr=subprocess.DEVNULL)
+    try:
+        records, scen = open_records(str(live_path), follow=True, wait_timeout=30)
+        buf = io.StringIO()
+        run(records, Monitor(scen), [JsonLinesSink(buf)], lag=LagMeter())
+    finally:
+        assert writer.wait(timeout=60) == 0
+    live = events_json(buf.getvalue())
+    # the same records as the offline log (the module fixture uses seed 2; the writer seed 0)
+    ref = monitored(*open_records(str(live_path)))
+    assert live == ref
+    assert live[-1]["frames"] == FRAMES and live[-1]["alarm_time_s"] == pytest.approx(CRACK * 1e-3)
+    assert not math.isnan(live[0]["avg_degree"])
