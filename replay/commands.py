@@ -110,3 +110,70 @@ def _snapshot_times(log: Path) -> list[float]:
     with open_log(log) as lf:
         t0, t1 = lf.t_start or 0.0, lf.t_end or 0.0
     return [t0 + f * (t1 - t0) for f in (0.2, 0.6, 0.8, 1.0)]
+
+
+def _positions(text: str) -> list[str]:
+    out = [p.strip() for p in text.split(",") if p.strip()]
+    if not out:
+        raise click.BadParameter("give at least one position", param_hint="--positions")
+    return out
+
+
+def _seeds(text: str) -> list[int]:
+    try:
+        return [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise click.BadParameter(f"seeds must be integers separated by commas, got {text!r}",
+                                 param_hint="--seeds") from None
+
+
+@click.command()
+@click.option("--scenario", default="paper", show_default=True, metavar="paper|quick|FILE")
+@click.option("--positions", default="A,B,C,D", show_default=True,
+              help="Plate positions: names A-D and/or plate centre x in mm, comma-separated.")
+@click.option("--seeds", default="1", show_default=True, help="Packing seeds, comma-separated.")
+@click.option("--tolerance", type=float, default=0.01, show_default=True,
+              help="How close the alarm onset must be to the E peak, s (paper: 0.01 s).")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Simulations run in parallel (local processes).")
+@click.option("--no-rest-run", is_flag=True, help="Skip the quiet run (pile at rest) for false alarms.")
+@click.option("--runs-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Run-log cache (default $SLOPEWATCH_CACHE/runs or ~/.cache/slopewatch/runs).")
+@click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Write the table (Markdown, Parquet) and every figure into this folder.")
+@click.option("--json", "as_json", is_flag=True, help="Print rows and checks as one JSON object.")
+def validate(scenario: str, positions: str, seeds: str, tolerance: float, workers: int, no_rest_run: bool,
+             runs_dir: Path | None, report_dir: Path | None, as_json: bool) -> None:
+    """Check the alarm against the E velocity peak for plate positions A-D (paper sections 3-4).
+
+    Runs each position and seed (reusing logs made before for the same scenario, seed and
+    code), replays them through the monitor and checks the paper's claims. Exits 1 when a
+    check fails; the table says which and by how much.
+    """
+    from sim.scenario import ScenarioError
+
+    from .validate import table_markdown, validate as run_validation, write_report
+
+    def on_run(o):
+        what = "reused" if o.reused else ("FAILED: " + o.error if o.error else "simulated")
+        click.echo(f"  run {o.scenario.plate.position or o.scenario.plate.x * 1e3} seed {o.scenario.seed}: "
+                   f"{what} ({o.log.name})", err=True)
+
+    def on_pack(s):
+        click.echo(f"pile for seed {s.seed} (packed once, then cached) ...", err=True)
+
+    ctx = _warnings_to_stderr()
+    try:
+        v = run_validation(scenario, positions=_positions(positions), seeds=_seeds(seeds), tolerance=tolerance,
+                           workers=workers, runs_dir=runs_dir, quiet_run=not no_rest_run, on_run=on_run,
+                           on_pack=on_pack)
+        if report_dir is not None:
+            files = write_report(v, report_dir)
+            click.echo(f"wrote {len(files)} report files to {report_dir}", err=True)
+    except (ScenarioError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from None
+    finally:
+        ctx.__exit__(None, None, None)
+    click.echo(json.dumps(v.to_json()) if as_json else table_markdown(v))
+    if not v.passed:
+        raise SystemExit(1)

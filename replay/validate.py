@@ -1,0 +1,246 @@
+"""Alarm-timing validation (paper sections 3.3 and 4): positions A-D, several packing seeds.
+
+For every (plate position, seed) the run's log is made (or reused from the run cache),
+replayed through the monitor, and scored: alarm onset against the E probe's peak downward
+velocity, lead time, slip angle, bonds broken. A quiet run (the pile at rest under gravity,
+the plate never touching) scores false alarms. The checks are the paper's claims:
+
+1. A, B and C alarm, each within ``tolerance`` (0.01 s in the paper) of its E peak;
+2. D neither alarms nor slips;
+3. alarm onsets ordered A < B < C (farther from the crest, later);
+4. slip angles ordered A > B > C (paper: 63, 40, 31 degrees);
+5. the quiet pile at rest does not alarm.
+
+Each check is made per seed; the report says which failed and by how much. Nothing here is
+fitted: the detector runs with its defaults, chosen on other data (see ``docs/monitor.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from sim.scenario import Scenario, load_scenario
+
+from .runs import RunOutcome, ensure_runs
+from .session import ReplayResult, replay_log
+
+#: What the paper reports (section 3.3: slip angles; section 4.2: the times at which the
+#: average shortest path jumps, about equal to when E's velocity settles, at the critical k).
+PAPER = {
+    "A": {"slip_angle_deg": 63.0, "alarm_time_s": 0.2},
+    "B": {"slip_angle_deg": 40.0, "alarm_time_s": 0.3},
+    "C": {"slip_angle_deg": 31.0, "alarm_time_s": 0.6},
+    "D": {"slip_angle_deg": None, "alarm_time_s": None},
+}
+
+REST = "rest"  # the quiet run: plate placed but not moving, gravity only
+
+
+def position_scenarios(base: Scenario, positions: Sequence[str], seeds: Sequence[int]) -> list[Scenario]:
+    """One scenario per (position, seed); ``"rest"`` is the gravity-only quiet run."""
+    out = []
+    for seed in seeds:
+        for pos in positions:
+            if pos == REST:
+                s = base.with_overrides(seed=seed)
+                s = replace(s, plate=replace(s.plate, speed=0.0, position=REST))
+            else:
+                s = base.with_overrides(seed=seed, plate_position=pos)
+            out.append(s)
+    return out
+
+
+def _label(s: Scenario) -> str:
+    return s.plate.position or f"{s.plate.x * 1e3:.1f}"
+
+
+@dataclass
+class Check:
+    name: str
+    seed: int
+    passed: bool
+    detail: str
+
+
+@dataclass
+class Validation:
+    """Rows (one per run), checks, and the replays behind them."""
+
+    rows: list[dict[str, Any]]
+    checks: list[Check]
+    results: list[ReplayResult | None] = field(default_factory=list)
+    tolerance: float = 0.01
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed for c in self.checks)
+
+    def failures(self) -> list[Check]:
+        return [c for c in self.checks if not c.passed]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"passed": self.passed, "tolerance_s": self.tolerance, "rows": self.rows,
+                "checks": [c.__dict__ for c in self.checks]}
+
+
+def score(result: ReplayResult | None, outcome: RunOutcome) -> dict[str, Any]:
+    """One table row for a run (paper values beside ours)."""
+    s = outcome.scenario
+    label = _label(s)
+    paper = PAPER.get(label, {})
+    row: dict[str, Any] = {"position": label, "x_mm": s.plate.x * 1e3, "seed": s.seed,
+                           "strength_reduction": s.strength_reduction, "error": outcome.error}
+    if result is not None:
+        j = result.to_json()
+        for key in ("alarm_time_s", "alarm_detected_time_s", "detection_delay_s", "e_peak_time_s",
+                    "e_peak_vy_m_s", "alarm_minus_peak_s", "lead_time_s", "slip_angle_deg", "bonds_broken",
+                    "frames", "status"):
+            row[key] = j[key]
+    row["paper_slip_angle_deg"] = paper.get("slip_angle_deg")
+    row["paper_alarm_time_s"] = paper.get("alarm_time_s")
+    row["slip_angle_minus_paper_deg"] = _diff(row.get("slip_angle_deg"), row["paper_slip_angle_deg"])
+    row["alarm_minus_paper_s"] = _diff(row.get("alarm_time_s"), row["paper_alarm_time_s"])
+    return row
+
+
+def _diff(a, b):
+    return None if a is None or b is None else a - b
+
+
+def checks_for_seed(rows: list[dict[str, Any]], seed: int, tolerance: float) -> list[Check]:
+    """The paper's claims (module docstring) on one seed's rows."""
+    by = {r["position"]: r for r in rows if r["seed"] == seed}
+    out: list[Check] = []
+    for pos in ("A", "B", "C"):
+        r = by.get(pos)
+        if r is None:
+            continue
+        a, p = r.get("alarm_time_s"), r.get("e_peak_time_s")
+        if a is None:
+            out.append(Check(f"{pos} alarms near its E peak", seed, False, f"{pos}: no alarm"))
+        else:
+            gap = a - p
+            out.append(Check(f"{pos} alarms near its E peak", seed, abs(gap) <= tolerance,
+                             f"{pos}: alarm {a:.4f} s, E peak {p:.4f} s, off by {gap:+.4f} s "
+                             f"(tolerance {tolerance:g} s)"))
+    if "D" in by:
+        r = by["D"]
+        quiet = r.get("alarm_time_s") is None and r.get("slip_angle_deg") is None
+        out.append(Check("D neither alarms nor slips", seed, quiet,
+                         f"D: alarm {_s(r.get('alarm_time_s'))}, slip angle {_deg(r.get('slip_angle_deg'))}"))
+    if REST in by:
+        r = by[REST]
+        out.append(Check("pile at rest does not alarm", seed, r.get("alarm_time_s") is None,
+                         f"rest: alarm {_s(r.get('alarm_time_s'))}"))
+    present = [p for p in ("A", "B", "C") if p in by]
+    if len(present) >= 2:
+        times = [by[p].get("alarm_time_s") for p in present]
+        ok = all(t is not None for t in times) and all(x < y for x, y in zip(times, times[1:]))
+        out.append(Check("alarm onsets ordered A < B < C", seed, ok,
+                         ", ".join(f"{p} {_s(t)}" for p, t in zip(present, times))))
+        angles = [by[p].get("slip_angle_deg") for p in present]
+        ok = all(a is not None for a in angles) and all(x > y for x, y in zip(angles, angles[1:]))
+        out.append(Check("slip angles ordered A > B > C", seed, ok,
+                         ", ".join(f"{p} {_deg(a)}" for p, a in zip(present, angles))))
+    return out
+
+
+def _s(v):
+    return "none" if v is None else f"{v:.4f} s"
+
+
+def _deg(v):
+    return "none" if v is None else f"{v:.1f} deg"
+
+
+def validate(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", "B", "C", "D"),
+             seeds: Sequence[int] = (1,), tolerance: float = 0.01, workers: int = 1,
+             runs_dir: Path | None = None, cache_dir: Path | None = None, quiet_run: bool = True,
+             on_run: Callable[[RunOutcome], None] | None = None,
+             on_pack: Callable[[Scenario], None] | None = None) -> Validation:
+    """Run (or reuse) every position x seed, replay each, score them and make the checks.
+
+    Parameters
+    ----------
+    scenario : built-in name, TOML path or a Scenario
+    positions : named positions (A-D) and/or plate centre x in mm (as strings)
+    seeds : packing seeds
+    tolerance : s; how close the alarm onset must be to the E peak
+    workers : parallel simulations (local processes)
+    quiet_run : also run the pile at rest (plate not moving) and check it stays quiet
+    """
+    from sim.packing import load_or_build_pile
+
+    if tolerance <= 0 or not math.isfinite(tolerance):
+        raise ValueError(f"tolerance must be > 0 s, got {tolerance!r}")
+    base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    names = list(positions) + ([REST] if quiet_run else [])
+    scenarios = position_scenarios(base, names, seeds)
+    for seed in seeds:  # pack each pile once, before any parallel run needs it
+        s = base.with_overrides(seed=seed)
+        if on_pack:
+            on_pack(s)
+        load_or_build_pile(s, cache_dir)
+    outcomes = ensure_runs(scenarios, runs_dir=runs_dir, workers=workers, cache_dir=cache_dir, on_done=on_run)
+    rows, results = [], []
+    for o in outcomes:
+        result = None if o.error else replay_log(o.log)
+        results.append(result)
+        rows.append(score(result, o))
+    checks = [c for seed in seeds for c in checks_for_seed(rows, seed, tolerance)]
+    for r in rows:
+        if r["error"]:
+            checks.append(Check("run finished", r["seed"], False, f"{r['position']}: {r['error']}"))
+    return Validation(rows=rows, checks=checks, results=results, tolerance=tolerance)
+
+
+TABLE_COLUMNS = ("position", "x_mm", "seed", "alarm_time_s", "e_peak_time_s", "alarm_minus_peak_s",
+                 "lead_time_s", "detection_delay_s", "slip_angle_deg", "bonds_broken",
+                 "paper_alarm_time_s", "paper_slip_angle_deg", "slip_angle_minus_paper_deg", "error")
+
+
+def table_markdown(v: Validation) -> str:
+    """The validation table and the checks as Markdown."""
+    def cell(x):
+        if x is None:
+            return "-"
+        if isinstance(x, float):
+            return f"{x:.4g}"
+        return str(x)
+
+    lines = ["| " + " | ".join(TABLE_COLUMNS) + " |", "|" + "---|" * len(TABLE_COLUMNS)]
+    for r in v.rows:
+        lines.append("| " + " | ".join(cell(r.get(c)) for c in TABLE_COLUMNS) + " |")
+    lines += ["", f"Checks (tolerance {v.tolerance:g} s): {'all passed' if v.passed else 'FAILED'}", ""]
+    for c in v.checks:
+        lines.append(f"- [{'x' if c.passed else ' '}] seed {c.seed}: {c.name} -- {c.detail}")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(v: Validation, folder: str | Path) -> list[Path]:
+    """Table (Markdown + Parquet), checks, and every figure into ``folder``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from .report import comparison_figures, run_figures
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    md = folder / "validation.md"
+    md.write_text(table_markdown(v))
+    cols = sorted({k for r in v.rows for k in r})
+    pq.write_table(pa.table({c: [r.get(c) for r in v.rows] for c in cols}), folder / "validation.parquet")
+    files = [md, folder / "validation.parquet"]
+    seeds = sorted({r["seed"] for r in v.rows})
+    for seed in seeds:
+        group = [res for res, r in zip(v.results, v.rows) if res is not None and r["seed"] == seed
+                 and r["position"] != REST]
+        if group:
+            files += comparison_figures(group, folder / f"seed{seed}")
+        for res, r in zip(v.results, v.rows):
+            if res is not None and r["seed"] == seed:
+                files += run_figures(res, folder / f"seed{seed}" / f"run_{r['position']}")
+    return files
