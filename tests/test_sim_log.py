@@ -1,0 +1,504 @@
+"""sim.log: round trips, the stock MCAP reader, cut files at every offset, corrupt and foreign
+files, determinism, pipes, recovery and export."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import struct
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from tests.log_samples import CODE_VERSION, SCENARIO, assert_records_equal, make_frame, make_records, write_log
+
+from sim import LOG_FORMAT_VERSION
+from sim.frame import BondBreak, BondCount, Frame, PlateSample, ProbeSample, RunEnd
+from sim.log import (
+    LogFormatError,
+    LogTruncatedWarning,
+    LogWriter,
+    McapJsonWriter,
+    export_parquet,
+    follow_log,
+    open_log,
+    read_stream,
+    recover_log,
+)
+
+HERE = Path(__file__).parent
+
+
+@pytest.fixture
+def records():
+    recs = make_records(6, seed=3)
+    # a field a newer writer might add, and a NaN probe (stored as JSON null)
+    recs[0] = make_frame(0, 0.0, seed=3, extra={"stress_xx": np.linspace(0, 1, 12, dtype=np.float32)})
+    recs[1] = ProbeSample(t=0.0, vx=math.nan, vy=math.nan, n=0)
+    return recs
+
+
+@pytest.fixture
+def finished(tmp_path, records):
+    path = tmp_path / "run.mcap"
+    run_end = write_log(path, records)
+    return path, records + [run_end]
+
+
+def _quiet_open(path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a finished file must not warn
+        return open_log(path)
+
+
+# --- round trip ---------------------------------------------------------------------------
+
+
+def test_round_trip_every_field(finished):
+    path, want = finished
+    with _quiet_open(path) as log:
+        assert log.indexed and log.finished and log.truncated_at is None
+        assert log.scenario == json.loads(json.dumps(SCENARIO))
+        assert log.code_version == CODE_VERSION
+        assert log.format_version == LOG_FORMAT_VERSION
+        assert log.run_end == want[-1]
+        frames = [r for r in want if isinstance(r, Frame)]
+        assert log.frame_count == len(frames) == 6
+        assert (log.t_start, log.t_end) == (0.0, frames[-1].t)
+        assert_records_equal(list(log.records()), want)
+        assert_records_equal(list(log.frames()), frames)
+        for kind in (ProbeSample, PlateSample, BondBreak, BondCount, RunEnd):
+            assert_records_equal(log.scalars(kind), [r for r in want if isinstance(r, kind)])
+        got = next(log.frames())
+        assert got.particles.x.dtype == np.float64 and got.contacts.bonded.dtype == np.uint8
+        assert got.extra["stress_xx"].dtype == np.float32
+        assert got.particles.x.ctypes.data % 8 == 0  # aligned views
+
+
+def test_frame_at_seeks_nearest_frame_at_or_before(finished):
+    path, want = finished
+    frames = [r for r in want if isinstance(r, Frame)]
+    with _quiet_open(path) as log:
+        for f in frames:
+            assert log.frame_at(f.t).index == f.index
+            assert log.frame_at(f.t + 0.0004).index == f.index  # between frames: the earlier
+        assert log.frame_at(-1.0).index == 0  # before the first frame: the first
+        assert log.frame_at(10.0).index == frames[-1].index
+        assert_records_equal([log.frame_at(0.002)], [frames[2]])
+
+
+def test_metadata_and_attachment_written_first_without_wall_clock(finished):
+    from mcap.reader import make_reader
+    from mcap.stream_reader import StreamReader
+    from mcap.records import Attachment, Chunk, Header, Metadata
+
+    path, _ = finished
+    with open(path, "rb") as f:
+        kinds = [type(r) for r in StreamReader(f, emit_chunks=True).records]
+    assert kinds[:3] == [Header, Metadata, Attachment]
+    assert kinds.index(Chunk) > 2
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        meta = list(reader.iter_metadata())
+        attachments = list(reader.iter_attachments())
+    assert [m.name for m in meta] == ["slopewatch"]
+    assert meta[0].metadata["format_version"] == LOG_FORMAT_VERSION
+    assert json.loads(meta[0].metadata["scenario"]) == json.loads(json.dumps(SCENARIO))
+    assert [(a.name, a.media_type, a.create_time, a.log_time) for a in attachments] == [
+        ("scenario.json", "application/json", 0, 0)]
+
+
+def test_stock_mcap_reader_opens_our_file(finished):
+    """Any MCAP tool can read the log: stock reader, JSON and Arrow decoders of their own."""
+    import pyarrow as pa
+    from mcap.reader import make_reader
+
+    path, want = finished
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        messages = list(reader.iter_messages())
+    topics = {c.topic: (c.message_encoding, summary.schemas[c.schema_id].encoding)
+              for c in summary.channels.values()}
+    assert topics == {"/frames": ("arrow", "arrow"), "/probe_e": ("json", "jsonschema"),
+                      "/plate": ("json", "jsonschema"), "/bond_breaks": ("json", "jsonschema"),
+                      "/bonds": ("json", "jsonschema"), "/run_end": ("json", "jsonschema")}
+    assert len(messages) == len(want)
+    frames = [r for r in want if isinstance(r, Frame)]
+    arrow = [m for _, c, m in messages if c.topic == "/frames"]
+    table = pa.ipc.open_stream(arrow[2].data).read_all()
+    assert table.column("t")[0].as_py() == frames[2].t
+    np.testing.assert_array_equal(table.column("c_fn").combine_chunks().flatten().to_numpy(),
+                                  frames[2].contacts.fn)
+    assert [m.log_time for m in arrow] == [round(f.t * 1e9) for f in frames]
+    plates = [json.loads(m.data) for _, c, m in messages if c.topic == "/plate"]
+    assert plates[1] == {"t": 0.001, "x": -0.0625, "y": 0.04 - 5e-6, "fx": 0.01, "fy": 1.5}
+    probe0 = [json.loads(m.data) for _, c, m in messages if c.topic == "/probe_e"][0]
+    assert probe0["vx"] is None  # NaN stored as null (JSON has no NaN)
+    schema = json.loads(summary.schemas[next(c.schema_id for c in summary.channels.values()
+                                             if c.topic == "/bond_breaks")].data)
+    assert schema["properties"]["mode"]["enum"] == ["tension", "shear"]
+    assert "m/s" in json.loads(summary.schemas[next(c.schema_id for c in summary.channels.values()
+                                                    if c.topic == "/probe_e")].data)["properties"]["vx"]["description"]
+    assert summary.statistics.message_count == len(want)
+
+
+def test_same_records_give_same_bytes(tmp_path, records):
+    write_log(tmp_path / "a.mcap", records)
+    write_log(tmp_path / "b.mcap", records)
+    assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
+
+
+@pytest.mark.parametrize("compression", ["lz4", "zstd"])
+def test_compressed_chunks_round_trip(tmp_path, records, compression):
+    path = tmp_path / "c.mcap"
+    run_end = write_log(path, records, compression=compression)
+    with _quiet_open(path) as log:
+        assert_records_equal(list(log.records()), records + [run_end])
+    assert_records_equal(list(read_stream(io.BytesIO(path.read_bytes()))), records + [run_end])
+
+
+def test_writer_rejects_misuse(tmp_path):
+    w = LogWriter(tmp_path / "m.mcap", SCENARIO, CODE_VERSION)
+    w.write_frame(make_frame(0, 0.002))
+    with pytest.raises(ValueError, match="time order"):
+        w.write_frame(make_frame(1, 0.001))
+    with pytest.raises(TypeError, match="Frame"):
+        w.write_frame(ProbeSample(0.0, 0.0, 0.0, 1))
+    with pytest.raises(TypeError, match="PlateSample"):
+        w.write_plate(ProbeSample(0.0, 0.0, 0.0, 1))
+    with pytest.raises(ValueError, match="reserved"):
+        w.write_frame(make_frame(1, 0.003, extra={"p_x": np.zeros(3)}))
+    w.finish()
+    w.finish()  # safe twice
+    with pytest.raises(ValueError, match="finished"):
+        w.write_frame(make_frame(2, 0.004))
+    with _quiet_open(tmp_path / "m.mcap") as log:
+        assert log.frame_count == 1 and log.run_end == RunEnd(t=0.002, frames=1, status="finished")
+
+
+def test_exception_in_with_block_writes_error_run_end(tmp_path):
+    path = tmp_path / "e.mcap"
+    with pytest.raises(RuntimeError, match="blew up"):
+        with LogWriter(path, SCENARIO, CODE_VERSION) as w:
+            w.write_frame(make_frame(0, 0.0))
+            w.write_frame(make_frame(1, 0.001))
+            raise RuntimeError("blew up at step 7")
+    with _quiet_open(path) as log:
+        assert log.finished and log.frame_count == 2
+        assert log.run_end == RunEnd(t=0.001, frames=2, status="error", message="blew up at step 7")
+
+
+def test_a_second_writer_on_a_live_log_is_refused(tmp_path):
+    path = tmp_path / "live.mcap"
+    with LogWriter(path, SCENARIO, CODE_VERSION) as w:
+        w.write_frame(make_frame(0, 0.0))
+        with pytest.raises(OSError, match="another process is writing"):
+            LogWriter(path, SCENARIO, CODE_VERSION)
+        w.write_frame(make_frame(1, 0.001))  # the live log was not clobbered
+    assert _quiet_open(path).frame_count == 2
+
+
+# --- crashed and cut files -------------------------------------------------------------------
+
+
+def _tiny_log(path):
+    """A small log (about 17 kB): two tiny frames, one probe sample, the end marker."""
+    records = [make_frame(0, 0.0, n=3, m=2), ProbeSample(t=0.0, vx=1e-3, vy=-2e-3, n=3),
+               make_frame(1, 0.001, n=3, m=2)]
+    with LogWriter(path, {"name": "tiny"}, CODE_VERSION) as w:
+        for r in records:
+            w.write_record(r)
+    return records + [RunEnd(t=0.001, frames=2, status="finished")]
+
+
+def _boundaries(path):
+    """End offsets of every chunk and of the frame chunks, from the stock reader's index."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    frame_ch = next(c.id for c in summary.channels.values() if c.topic == "/frames")
+    ends = sorted(ci.chunk_start_offset + ci.chunk_length for ci in summary.chunk_indexes)
+    frame_ends = sorted(ci.chunk_start_offset + ci.chunk_length for ci in summary.chunk_indexes
+                        if frame_ch in ci.message_index_offsets)
+    first = min(ci.chunk_start_offset for ci in summary.chunk_indexes)
+    return ends, frame_ends, first
+
+
+def test_cut_at_every_byte_offset(tmp_path):
+    """Each prefix of a small log reads exactly its complete frames, with the documented
+    warning, or (before the metadata is complete) the documented one-line error."""
+    full = tmp_path / "full.mcap"
+    want = _tiny_log(full)
+    data = full.read_bytes()
+    ends, frame_ends, first_chunk = _boundaries(full)
+    cut_path = tmp_path / "cut.mcap"
+    grow = open(cut_path, "wb", buffering=0)  # grown one byte a step: truncating is slow here
+    errors, checked = 0, set()
+    for cut in range(len(data)):
+        if cut:
+            grow.write(data[cut - 1:cut])
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                log = open_log(cut_path)
+            except LogFormatError as exc:
+                assert cut < first_chunk, cut  # only before the metadata is complete
+                msg = str(exc)
+                assert "\n" not in msg and str(cut_path) in msg and "byte" in msg
+                errors += 1
+                continue
+        with log:
+            n_frames = sum(end <= cut for end in frame_ends)
+            n_records = sum(end <= cut for end in ends)
+            assert log.frame_count == n_frames, cut
+            assert log.finished == (n_records == len(want)) and not log.indexed, cut
+            assert (ends[n_records - 1] if n_records else 0) <= log.truncated_at <= cut
+            if n_records not in checked:  # decode everything once per distinct prefix
+                checked.add(n_records)
+                assert_records_equal(list(log.records()), want[:n_records])
+        messages = [str(w.message) for w in caught]
+        assert [w.category for w in caught] == [LogTruncatedWarning], (cut, messages)
+        assert f"read {n_frames} complete frame(s)" in messages[0] and "byte" in messages[0]
+    grow.close()
+    assert 0 < errors < first_chunk + 1 and checked == set(range(len(want) + 1))
+    # the complete file reads as finished and indexed, without a warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with open_log(full) as log:
+            assert log.finished and log.indexed
+            assert_records_equal(list(log.records()), want)
+
+
+def test_cut_stream_at_many_offsets(tmp_path):
+    """read_stream on prefixes: complete records only, then a warning (or the error).
+
+    Every 5th offset plus each chunk boundary and its neighbours (the stream reader shares
+    the record splitter that the every-offset test above drives through open_log).
+    """
+    path = tmp_path / "s.mcap"
+    want = _tiny_log(path)
+    data = path.read_bytes()
+    ends, _, first_chunk = _boundaries(path)
+    cuts = set(range(0, len(data) + 1, 5)) | {e + d for e in ends for d in (-1, 0, 1)} | {len(data)}
+    for cut in sorted(cuts):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                got = list(read_stream(io.BytesIO(data[:cut])))
+            except LogFormatError as exc:
+                assert cut < first_chunk and "\n" not in str(exc), cut
+                continue
+        n_records = sum(end <= cut for end in ends)
+        assert [type(r) for r in got] == [type(r) for r in want[:n_records]], cut
+        if n_records == len(want):
+            assert not caught  # the RunEnd arrived: finished, whatever follows
+        else:
+            assert [w.category for w in caught] == [LogTruncatedWarning], cut
+
+
+def test_crashed_log_reads_and_recovers(tmp_path):
+    records = make_records(4, seed=2)
+    path = tmp_path / "crash.mcap"
+    write_log(path, records, finish=False)
+    with pytest.warns(LogTruncatedWarning, match=r"read 4 complete frame\(s\)"):
+        log = open_log(path)
+    assert not log.finished and not log.indexed and log.truncated_at == path.stat().st_size
+    assert_records_equal(list(log.records()), records)
+    assert log.frame_at(0.0021).index == 2
+    log.close()
+    out = tmp_path / "recovered.mcap"
+    with pytest.warns(LogTruncatedWarning):
+        result = recover_log(path, out)
+    assert result == {"frames": 4, "truncated_at": path.stat().st_size, "added_run_end": True}
+    with _quiet_open(out) as fixed:
+        assert fixed.indexed and fixed.finished
+        assert fixed.run_end.status == "error" and f"byte {path.stat().st_size}" in fixed.run_end.message
+        assert fixed.run_end.frames == 4 and fixed.run_end.t == records[-1].t
+        assert_records_equal(list(fixed.records())[:-1], records)
+    with pytest.raises(ValueError, match="must differ"):
+        recover_log(out, out)
+
+
+# --- foreign and corrupt files -------------------------------------------------------------
+
+
+def _one_line_error(path, match):
+    with pytest.raises(LogFormatError) as info:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", LogTruncatedWarning)
+            log = open_log(path)
+            list(log.records())
+    msg = str(info.value)
+    assert "\n" not in msg and str(path) in msg and "byte" in msg, msg
+    assert match in msg, msg
+    assert isinstance(info.value, ValueError)
+
+
+def test_foreign_files_give_one_line_errors(tmp_path):
+    text = tmp_path / "notes.txt"
+    text.write_text("just some text, long enough to have a footer-sized tail........\n")
+    _one_line_error(text, "not an MCAP file")
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
+    _one_line_error(empty, "not a log")
+    rnd = tmp_path / "random.bin"
+    rnd.write_bytes(np.random.default_rng(0).bytes(5000))
+    _one_line_error(rnd, "not an MCAP file")
+
+
+def test_an_mcap_file_from_another_tool_is_refused(tmp_path):
+    from mcap.writer import Writer
+
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("x", "jsonschema", b"{}")
+        ch = w.register_channel("/x", "json", sid)
+        w.add_message(ch, log_time=1, data=b"{}", publish_time=1)
+        w.finish()
+    _one_line_error(path, "not a slopewatch log")
+
+
+def _chunk_offsets(path):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    frame_ch = next(c.id for c in summary.channels.values() if c.topic == "/frames")
+    return [ci.chunk_start_offset for ci in summary.chunk_indexes if frame_ch in ci.message_index_offsets]
+
+
+def test_corrupt_chunk_data_is_caught_by_crc(finished, tmp_path):
+    path, _ = finished
+    data = bytearray(path.read_bytes())
+    at = _chunk_offsets(path)[2] + 200
+    data[at] ^= 0xFF
+    bad = tmp_path / "flipped.mcap"
+    bad.write_bytes(bytes(data))
+    _one_line_error(bad, "CRC mismatch")
+    cut = tmp_path / "flipped-crashed.mcap"  # same damage, sequential (crashed-file) reader
+    cut.write_bytes(bytes(data[:-100]))
+    _one_line_error(cut, "CRC mismatch")
+
+
+def test_huge_length_field_is_an_error_not_an_allocation(finished, tmp_path):
+    path, _ = finished
+    data = bytearray(path.read_bytes())
+    at = _chunk_offsets(path)[1]
+    struct.pack_into("<Q", data, at + 1, 1 << 62)
+    bad = tmp_path / "huge.mcap"
+    bad.write_bytes(bytes(data[: len(data) - 50]))  # no footer: the sequential reader meets it
+    _one_line_error(bad, f"record at byte {at} claims")
+    stream = io.BytesIO(bytes(data))
+    with pytest.raises(LogFormatError, match="claims"):
+        list(read_stream(stream))
+
+
+def test_unknown_opcode_is_corrupt(finished, tmp_path):
+    path, _ = finished
+    data = bytearray(path.read_bytes())
+    at = _chunk_offsets(path)[1]
+    data[at] = 0x42
+    bad = tmp_path / "opcode.mcap"
+    bad.write_bytes(bytes(data[:-50]))
+    _one_line_error(bad, f"unknown record opcode 0x42 at byte {at}")
+
+
+def test_missing_file():
+    with pytest.raises(FileNotFoundError, match="no such log"):
+        open_log("/nonexistent/run.mcap")
+
+
+# --- pipes and stdout -------------------------------------------------------------------
+
+
+def test_write_to_stdout_and_read_stream_from_a_pipe(tmp_path):
+    code = ("import sys; sys.path.insert(0, sys.argv[1]);"
+            "from log_samples import make_records, write_log; write_log('-', make_records(5, seed=9))")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(HERE)], stdout=subprocess.PIPE)
+    reader = read_stream(proc.stdout)
+    got = list(reader)
+    assert proc.wait(timeout=60) == 0
+    assert reader.finished and reader.scenario == json.loads(json.dumps(SCENARIO))
+    want = make_records(5, seed=9)
+    assert_records_equal(got[:-1], want)
+    assert got[-1] == RunEnd(t=0.004, frames=5, status="finished")
+    # the piped bytes are the same as a file's (the counting wrapper gives the same offsets)
+    write_log(tmp_path / "f.mcap", want)
+    out = subprocess.run([sys.executable, "-c", code, str(HERE)], stdout=subprocess.PIPE, check=True)
+    assert out.stdout == (tmp_path / "f.mcap").read_bytes()
+
+
+def test_read_stream_warns_without_run_end():
+    buf = io.BytesIO()
+    write_log(buf, make_records(3), finish=False)
+    buf.seek(0)
+    with pytest.warns(LogTruncatedWarning, match=r"read 3 complete frame\(s\)"):
+        got = list(read_stream(buf))
+    assert sum(isinstance(r, Frame) for r in got) == 3
+
+
+def test_follow_a_finished_file_stops_at_run_end(finished):
+    path, want = finished
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert_records_equal(list(follow_log(path, wait_timeout=5)), want)
+
+
+# --- McapJsonWriter ------------------------------------------------------------------------
+
+
+def test_mcap_json_writer(tmp_path):
+    from mcap.reader import make_reader
+
+    path = tmp_path / "monitor.mcap"
+    schema = {"title": "asp", "type": "object", "properties": {"value": {"type": ["number", "null"]}}}
+    with McapJsonWriter(path, metadata={"source": "run.mcap"}) as w:
+        for k in range(5):
+            w.write("/monitor/asp", 0.001 * k, {"value": np.float64(k) if k != 3 else math.nan}, schema)
+        w.write("/monitor/alarm", 0.004, {"frame": np.int64(4)}, {"type": "object"})
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        got = [(c.topic, m.log_time, json.loads(m.data)) for _, c, m in reader.iter_messages()]
+        meta = list(reader.iter_metadata())
+    assert len(summary.schemas) == 2 and len(summary.channels) == 2
+    assert got[3] == ("/monitor/asp", 3000000, {"value": None})
+    assert got[-1] == ("/monitor/alarm", 4000000, {"frame": 4})
+    assert meta[0].metadata == {"source": "run.mcap"}
+
+
+# --- export --------------------------------------------------------------------------------
+
+
+def test_export_parquet_tables(finished, tmp_path):
+    import pyarrow.parquet as pq
+
+    path, want = finished
+    frames = [r for r in want if isinstance(r, Frame)]
+    ticks = []
+    with _quiet_open(path) as log:
+        result = export_parquet(log, tmp_path / "out", every=2, progress=ticks.append, batch_frames=2)
+    assert sum(ticks) == len(frames) and result["frames"] == 3
+    parts = pq.read_table(tmp_path / "out" / "particles.parquet")
+    contacts = pq.read_table(tmp_path / "out" / "contacts.parquet")
+    assert parts.column_names == ["frame", "t", "id", "x", "y", "vx", "vy", "omega", "radius"]
+    assert contacts.column_names == ["frame", "t", "i", "j", "fn", "fn_contact", "fn_bond", "ft", "bonded"]
+    kept = frames[::2]
+    assert parts.num_rows == sum(len(f.particles) for f in kept)
+    f2 = frames[2]
+    sel = parts.filter(parts.column("frame").to_numpy() == 2)
+    np.testing.assert_array_equal(sel.column("x").to_numpy(), f2.particles.x)
+    assert set(sel.column("t").to_numpy()) == {f2.t}
+    selc = contacts.filter(contacts.column("frame").to_numpy() == 2)
+    np.testing.assert_array_equal(selc.column("fn").to_numpy(), f2.contacts.fn)
+    np.testing.assert_array_equal(selc.column("bonded").to_numpy(), f2.contacts.bonded)
+    assert os.path.exists(result["contacts"])
