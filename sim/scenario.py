@@ -472,13 +472,10 @@ def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenar
     return scenario
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a built-in scenario (``"paper"``, ``"quick"``) or a TOML file.
+def scenario_toml(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
+    """The parsed TOML of a built-in scenario or a file, and a name for it in messages.
 
-    Raises
-    ------
-    ScenarioError
-        One line naming the file and the bad key or value.
+    For tools that change TOML keys before building the scenario (sweeps).
     """
     if str(name_or_path) in BUILTIN_SCENARIOS:
         text = resources.files("sim").joinpath("scenarios", f"{name_or_path}.toml").read_text()
@@ -494,7 +491,17 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         except OSError as exc:
             raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text), source
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: invalid TOML ({exc})") from None
-    return scenario_from_toml(data, source)
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a built-in scenario (``"paper"``, ``"quick"``) or a TOML file.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the file and the bad key or value.
+    """
+    return scenario_from_toml(*scenario_toml(name_or_path))
