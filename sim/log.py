@@ -941,6 +941,8 @@ class LogFollower(_MetaView):
         self.wait_timeout = wait_timeout
         self.frames = 0
         self.finished = False
+        #: times a read ended inside a record (the follower then waited for the rest)
+        self.partial_reads = 0
         self._iter = self._run()
 
     def __iter__(self) -> "LogFollower":
@@ -1003,6 +1005,8 @@ class LogFollower(_MetaView):
                             if isinstance(record, RunEnd):
                                 self.finished = True
                                 return
+                    if splitter.pending:
+                        self.partial_reads += 1
                     if decoder.data_end or splitter.state == "done":
                         warnings.warn(LogTruncatedWarning(
                             f"{name}: log ended without an end-of-run marker; read {self.frames} frame(s)"),
