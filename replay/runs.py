@@ -12,7 +12,7 @@ import hashlib
 import json
 import os
 import warnings
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
@@ -79,12 +79,17 @@ class RunOutcome:
     error: str | None = None
 
 
-def _simulate(scenario_dict: dict, log: str, cache_dir: str | None, threads: int | None) -> str | None:
-    """Worker body: run one scenario into ``log`` (via a temporary file); error line or None."""
+def simulate_to(scenario_dict: dict, log: str, cache_dir: str | None = None) -> str | None:
+    """Run one scenario into ``log`` (through a temporary file); the error line, or None.
+
+    A task for any executor: plain arguments, nothing returned but a string. A failed run is
+    recorded by its error and does not stop the others.
+    """
+    threads = os.environ.get("NUMBA_NUM_THREADS")
     if threads:
         import numba
 
-        numba.set_num_threads(threads)
+        numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
     from sim.run import run_scenario
 
     scenario = Scenario.from_dict(scenario_dict)
@@ -97,45 +102,41 @@ def _simulate(scenario_dict: dict, log: str, cache_dir: str | None, threads: int
     return None
 
 
-def ensure_runs(scenarios: Sequence[Scenario], *, runs_dir: Path | None = None, workers: int = 1,
-                cache_dir: Path | None = None, on_done: Callable[[RunOutcome], None] | None = None
-                ) -> list[RunOutcome]:
-    """Make sure every scenario has a finished log, simulating the missing ones.
+def ensure_runs(scenarios: Sequence[Scenario], *, runs_dir: Path | None = None,
+                pool: Executor | None = None, cache_dir: Path | None = None,
+                on_done: Callable[[RunOutcome], None] | None = None) -> list[RunOutcome]:
+    """Make sure every scenario has a finished log, simulating the missing ones on ``pool``.
 
-    ``workers`` > 1 runs them in a local process pool, each worker with one numba thread (the
-    cores are shared between workers). The packed piles should exist before the pool starts
+    ``pool`` is any executor from :func:`replay.execute.executor` (inline by default). The
+    packed piles should exist before a parallel pool starts
     (:func:`sim.packing.load_or_build_pile`), or two workers may pack the same pile at once.
     Returns the outcomes in the order of ``scenarios``.
     """
+    from .execute import InlineExecutor
+
     runs_dir = runs_dir or default_runs_dir()
     runs_dir.mkdir(parents=True, exist_ok=True)
+    pool = pool or InlineExecutor()
     outcomes: dict[int, RunOutcome] = {}
-    todo = []
+
+    def done(k: int, outcome: RunOutcome) -> None:
+        outcomes[k] = outcome
+        if on_done:
+            on_done(outcome)
+
+    futures = {}
     for k, s in enumerate(scenarios):
         log = run_log_path(s, runs_dir)
         if is_finished_log(log):
-            outcomes[k] = RunOutcome(s, log, reused=True)
-            if on_done:
-                on_done(outcomes[k])
+            done(k, RunOutcome(s, log, reused=True))
         else:
-            todo.append((k, s, log))
-    cache = None if cache_dir is None else str(cache_dir)
-    if workers <= 1 or len(todo) <= 1:
-        for k, s, log in todo:
-            err = _simulate(s.to_dict(), str(log), cache, None)
-            outcomes[k] = RunOutcome(s, log, reused=False, error=err)
-            if on_done:
-                on_done(outcomes[k])
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(_simulate, s.to_dict(), str(log), cache, 1): (k, s, log) for k, s, log in todo}
-            for fut in as_completed(futures):
-                k, s, log = futures[fut]
-                try:
-                    err = fut.result()
-                except Exception as exc:  # a worker died
-                    err = f"{type(exc).__name__}: {exc}".splitlines()[0]
-                outcomes[k] = RunOutcome(s, log, reused=False, error=err)
-                if on_done:
-                    on_done(outcomes[k])
+            cache = None if cache_dir is None else str(cache_dir)
+            futures[pool.submit(simulate_to, s.to_dict(), str(log), cache)] = (k, s, log)
+    for fut in as_completed(futures):
+        k, s, log = futures[fut]
+        try:
+            err = fut.result()
+        except Exception as exc:  # the worker itself died
+            err = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        done(k, RunOutcome(s, log, reused=False, error=err))
     return [outcomes[k] for k in range(len(scenarios))]

@@ -157,7 +157,8 @@ def _deg(v):
 
 
 def validate(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", "B", "C", "D"),
-             seeds: Sequence[int] = (1,), tolerance: float = 0.01, workers: int = 1,
+             seeds: Sequence[int] = (1,), tolerance: float = 0.01, workers: int | None = 1,
+             scheduler: str | None = None,
              runs_dir: Path | None = None, cache_dir: Path | None = None, quiet_run: bool = True,
              on_run: Callable[[RunOutcome], None] | None = None,
              on_pack: Callable[[Scenario], None] | None = None) -> Validation:
@@ -169,7 +170,7 @@ def validate(scenario: str | Scenario = "paper", *, positions: Sequence[str] = (
     positions : named positions (A-D) and/or plate centre x in mm (as strings)
     seeds : packing seeds
     tolerance : s; how close the alarm onset must be to the E peak
-    workers : parallel simulations (local processes)
+    workers, scheduler : where simulations run (:func:`replay.execute.executor`)
     quiet_run : also run the pile at rest (plate not moving) and check it stays quiet
     """
     from sim.packing import load_or_build_pile
@@ -184,7 +185,10 @@ def validate(scenario: str | Scenario = "paper", *, positions: Sequence[str] = (
         if on_pack:
             on_pack(s)
         load_or_build_pile(s, cache_dir)
-    outcomes = ensure_runs(scenarios, runs_dir=runs_dir, workers=workers, cache_dir=cache_dir, on_done=on_run)
+    from .execute import executor
+
+    with executor(workers, scheduler) as pool:
+        outcomes = ensure_runs(scenarios, runs_dir=runs_dir, pool=pool, cache_dir=cache_dir, on_done=on_run)
     rows, results = [], []
     for o in outcomes:
         result = None if o.error else replay_log(o.log)
