@@ -31,7 +31,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
 from typing import IO, Any, Protocol, TextIO
 
@@ -191,6 +191,9 @@ class Monitor:
                 raise MonitorError(f"watched metric {metric!r} is not one of {list(METRIC_NAMES)}")
         self.detectors = {w: detector_factory() for w in self.watch}
         self._regions = [_RegionState(r.name) for r in self.layout.regions]
+        watched = {region for region, _ in self.watch}
+        self._watched_first = [k for k, r in enumerate(self.layout.names) if r in watched]
+        self._others = [k for k, r in enumerate(self.layout.names) if r not in watched]
         self._frames = 0
         self._last_index: int | None = None
         self._last_t: float | None = None
@@ -210,10 +213,19 @@ class Monitor:
         return tuple(self._alarms)
 
     def process(self, record) -> list[Event]:
-        """Consume one record; return the events it caused (metrics of every region for a frame,
-        alarms when a detector fires)."""
+        """Consume one record; return the events it caused (see :meth:`events`)."""
+        return list(self.events(record))
+
+    def events(self, record) -> Iterator[Event]:
+        """Consume one record and yield its events as they are computed.
+
+        For a frame: the metrics of the watched region(s) first, then any alarm, then the
+        metrics of the other regions in layout order -- so a live sink can print an alarm
+        before the rest of the frame's regions are computed (that is the alarm latency).
+        """
         if isinstance(record, Frame):
-            return self._frame(record)
+            yield from self._frame(record)
+            return
         if isinstance(record, ProbeSample):
             # the strongest downward velocity; the first one on ties
             if math.isfinite(record.vy) and (self._e_peak is None or record.vy < self._e_peak[0]):
@@ -224,14 +236,27 @@ class Monitor:
             self._broken_count = record.broken_tension + record.broken_shear
         elif isinstance(record, RunEnd):
             self._status = record.status
-        return []
 
-    def _frame(self, frame: Frame) -> list[Event]:
+    def _region(self, k: int, mask: np.ndarray, keys, ei, ej, frame: Frame) -> MetricsEvent:
+        state = self._regions[k]
+        inside = mask[ei] & mask[ej]
+        rkeys = keys[inside]
+        members = (np.flatnonzero(mask) if self.membership.mode == "current" or state.members is None
+                   else state.members)
+        unchanged = (state.keys is not None and np.array_equal(rkeys, state.keys)
+                     and np.array_equal(members, state.members))
+        if not unchanged:
+            local = np.full(mask.shape[0], -1, dtype=np.int64)
+            local[members] = np.arange(len(members))
+            edges = np.column_stack((local[ei[inside]], local[ej[inside]]))
+            state.metrics = graph_metrics(ig.Graph(n=len(members), edges=edges.tolist()))
+            state.keys, state.members = rkeys, members
+        return MetricsEvent(frame.t, frame.index, state.name, state.metrics, not unchanged)
+
+    def _frame(self, frame: Frame) -> Iterator[Event]:
         if self._last_index is not None and (frame.index <= self._last_index or frame.t <= self._last_t):
             raise MonitorError(f"frame {frame.index} (t = {frame.t} s) does not follow frame "
                                f"{self._last_index} (t = {self._last_t} s): frames must not repeat")
-        self._last_index, self._last_t = frame.index, frame.t
-        self._frames += 1
         p, c = frame.particles, frame.contacts
         masks = self.membership.masks(p.id, p.x, p.y)
         keys = self.edge_rule.edge_keys(c)
@@ -240,33 +265,24 @@ class Monitor:
         if len(keys) and max(ei.max(), ej.max()) >= masks.shape[1]:
             raise MonitorError(f"frame {frame.index}: a contact names particle id "
                                f"{int(max(ei.max(), ej.max()))}, which the frame does not have")
-        events: list[Event] = []
+        self._last_index, self._last_t = frame.index, frame.t
+        self._frames += 1
         values: dict[tuple[str, str], float] = {}
-        for state, mask in zip(self._regions, masks):
-            inside = mask[ei] & mask[ej]
-            rkeys = keys[inside]
-            members = np.flatnonzero(mask) if self.membership.mode == "current" or state.members is None \
-                else state.members
-            unchanged = (state.keys is not None and np.array_equal(rkeys, state.keys)
-                         and np.array_equal(members, state.members))
-            if not unchanged:
-                local = np.full(mask.shape[0], -1, dtype=np.int64)
-                local[members] = np.arange(len(members))
-                edges = np.column_stack((local[ei[inside]], local[ej[inside]]))
-                state.metrics = graph_metrics(ig.Graph(n=len(members), edges=edges.tolist()))
-                state.keys, state.members = rkeys, members
-            events.append(MetricsEvent(frame.t, frame.index, state.name, state.metrics, not unchanged))
+        for k in self._watched_first:
+            event = self._region(k, masks[k], keys, ei, ej, frame)
             for w in self.watch:
-                if w[0] == state.name:
-                    values[w] = getattr(state.metrics, w[1])
+                if w[0] == event.region:
+                    values[w] = getattr(event.metrics, w[1])
+            yield event
         for w, det in self.detectors.items():
             had = det.alarm
             det.update(frame.t, values[w])
             if had is None and det.alarm is not None:
                 event = AlarmEvent(w[0], w[1], det.alarm)
                 self._alarms.append(event)
-                events.append(event)
-        return events
+                yield event
+        for k in self._others:
+            yield self._region(k, masks[k], keys, ei, ej, frame)
 
     def summary(self) -> Summary:
         """The run so far in one record (call at the end)."""
@@ -528,14 +544,14 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
             if lag is not None and isinstance(record, Frame):
                 now = time.monotonic()
                 lag.arrived(record, now - fetch, now)
-            events = monitor.process(record)
+            for event in monitor.events(record):
+                for sink in sinks:
+                    sink.write(event)
             if lag is not None and isinstance(record, Frame):
                 late = lag.processed(record, frame_interval)
                 if late is not None:
-                    events.append(late)
-            for event in events:
-                for sink in sinks:
-                    sink.write(event)
+                    for sink in sinks:
+                        sink.write(late)
         summary = monitor.summary()
         for sink in sinks:
             sink.write(summary)

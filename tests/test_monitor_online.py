@@ -54,10 +54,14 @@ def test_crack_raises_one_alarm_at_its_onset(scenario, records):
     assert s.alarm_detected_time_s == pytest.approx((CRACK + 2) * 1e-3)
     assert s.e_peak_time_s == pytest.approx((CRACK + 5) * 1e-3) and s.e_peak_vy_m_s == -0.05
     assert s.alarm_minus_peak_s == pytest.approx(-5e-3)
-    # one metrics event per region per frame, in layout order
+    # one metrics event per region per frame: the watched region first, then the alarm, then
+    # the others in layout order
     metrics = [e for e in events if isinstance(e, MetricsEvent)]
     assert len(metrics) == 5 * FRAMES
-    assert [e.region for e in metrics[:5]] == ["I", "II", "III", "IV", "V"]
+    assert [e.region for e in metrics[:5]] == ["II", "I", "III", "IV", "V"]
+    k = events.index(a)
+    assert events[k - 1].region == "II" and events[k + 1].region == "I"
+    assert events[k - 1].frame == a.alarm.detected_index
 
 
 def test_no_alarm_without_the_crack(scenario):
@@ -97,7 +101,8 @@ def test_unchanged_regions_keep_their_values(scenario):
     c = type(f.contacts).from_arrays(**{n: getattr(f.contacts, n)[keep] for n in
                                         ("i", "j", "fn", "fn_contact", "fn_bond", "ft", "bonded")})
     third = mon.process(Frame(2, 0.002, f.particles, c))
-    assert [e.recomputed for e in third] == [False, False, False, False, True]
+    assert [(e.region, e.recomputed) for e in third] == [
+        ("II", False), ("I", False), ("III", False), ("IV", False), ("V", True)]
 
 
 def test_frames_must_not_repeat(scenario):

@@ -1,0 +1,184 @@
+"""Monitor speed: ms per frame (region II, all five regions, whole pile) against networkx, and
+the alarm latency from a frame's flush by a writer process to the monitor's printed line.
+
+Frames are synthetic until real ones are at hand: the paper pile's 1637 grains on a dense
+hexagonal lattice with 3487 loaded pairs (:mod:`monitor.synthetic`), 2 % of them missing at
+random each frame (debris flicker), so every region's network changes every frame and
+nothing is served from the unchanged-region cache: these are from-scratch costs. Each figure
+includes the edge extraction from the frame arrays (the default ``persistent`` rule).
+
+Latency: a writer process publishes a crack log at a fixed pace through ``sim.log`` and
+stamps each frame's flush time; ``slopewatch monitor --follow --json`` runs as a second
+process; this script stamps each line as it reads it. The latency of a frame is from its
+flush to the monitor's line with region II's metrics for it (the monitor computes the
+watched region first and prints an alarm right after that line, before the other regions,
+so this is the latency an alarm on that frame would have); the actual alarm's own latency
+is reported too.
+
+networkx is timed doing the same work (one breadth-first search per node, distances binned,
+clustering); the test suite's independent reference (``monitor.metrics.networkx_metrics``,
+three all-pairs passes) is timed too, for information.
+
+Usage: ``python benchmarks/bench_monitor.py [--json] [--frames N] [--live-frames N] [--pace S]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _per_frame_ms(make_monitor, frames, repeats=3) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        mon = make_monitor()
+        t0 = time.perf_counter()
+        for f in frames:
+            mon.process(f)
+        best = min(best, (time.perf_counter() - t0) / len(frames))
+    return best * 1e3
+
+
+def _networkx_same_work(n, edges) -> None:
+    """The monitor's metric set with networkx, doing the same work igraph does: one BFS from
+    every node (distance histogram -> pooled L, efficiency, per-component L) plus clustering."""
+    import networkx as nx
+
+    g = nx.Graph()
+    g.add_nodes_from(range(n))
+    g.add_edges_from(map(tuple, edges))
+    hist: dict[int, int] = {}
+    for source in g:
+        for _, d in nx.single_source_shortest_path_length(g, source).items():
+            hist[d] = hist.get(d, 0) + 1
+    comps = list(nx.connected_components(g))
+    nx.average_clustering(g)
+    return hist, comps
+
+
+def _networkx_ms(scenario, frames, layout, reference: bool = False) -> float:
+    from monitor.metrics import networkx_metrics
+    from monitor.network import make_edge_rule
+
+    compute = networkx_metrics if reference else _networkx_same_work
+
+    rule = make_edge_rule("persistent")
+    t0 = time.perf_counter()
+    for f in frames:
+        edges = rule.edges(f.contacts)
+        masks = layout.masks(f.particles.x, f.particles.y)
+        for mask in masks:
+            sel = mask[edges[:, 0]] & mask[edges[:, 1]]
+            members = np.flatnonzero(mask)
+            local = np.full(len(mask), -1)
+            local[members] = np.arange(len(members))
+            compute(len(members), np.column_stack((local[edges[sel, 0]], local[edges[sel, 1]])))
+    return (time.perf_counter() - t0) / len(frames) * 1e3
+
+
+def speed(n_frames: int, nx_frames: int) -> dict:
+    from monitor.online import Monitor
+    from monitor.regions import Region, RegionLayout, default_regions
+    from monitor.synthetic import crack_run
+    from sim.frame import Frame
+    from sim.scenario import load_scenario
+
+    s = load_scenario("paper")
+    frames = [r for r in crack_run(s, frames=n_frames, crack_frame=10**9, seed=0) if isinstance(r, Frame)]
+    five = default_regions(s)
+    only_ii = RegionLayout((five.regions[1],), "II")
+    big = 1.0
+    pile = RegionLayout((Region("pile", [[-big, -big], [big, -big], [big, big], [-big, big]]),), "pile")
+    out = {
+        "ms_per_frame_region_ii": _per_frame_ms(lambda: Monitor(s, regions=only_ii), frames),
+        "ms_per_frame_all_regions": _per_frame_ms(lambda: Monitor(s, regions=five), frames),
+        "ms_per_frame_pile": _per_frame_ms(lambda: Monitor(s, regions=pile, watch=[("pile", "avg_shortest_path")]),
+                                           frames, repeats=1),
+    }
+    nx_all = _networkx_ms(s, frames[:nx_frames], five)
+    nx_ii = _networkx_ms(s, frames[:nx_frames], only_ii)
+    nx_pile = _networkx_ms(s, frames[:max(1, nx_frames // 3)], pile)
+    nx_reference = _networkx_ms(s, frames[:1], five, reference=True)
+    out.update({
+        "networkx_reference_ms_per_frame_all_regions": nx_reference,
+        "networkx_ms_per_frame_all_regions": nx_all,
+        "networkx_ms_per_frame_region_ii": nx_ii,
+        "networkx_ms_per_frame_pile": nx_pile,
+        "speedup_vs_networkx": nx_all / out["ms_per_frame_all_regions"],
+        "speedup_vs_networkx_region_ii": nx_ii / out["ms_per_frame_region_ii"],
+        "speedup_vs_networkx_pile": nx_pile / out["ms_per_frame_pile"],
+        "grains": int(len(frames[0].particles)),
+        "contacts": int(len(frames[0].contacts)),
+        "region_ii_grains": int(five.masks(frames[0].particles.x, frames[0].particles.y)[1].sum()),
+    })
+    return out
+
+
+def latency(frames: int, crack: int, pace: float) -> dict:
+    root = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "live.mcap"
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        mon = subprocess.Popen([sys.executable, "-m", "replay.cli", "monitor", str(path), "--follow", "--json"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=root, env=env)
+        time.sleep(1.0)  # let the monitor import and start waiting for the file
+        writer = subprocess.Popen([sys.executable, "-m", "monitor.synthetic", str(path), str(pace), str(frames),
+                                   str(crack)], stderr=subprocess.PIPE, text=True, cwd=root, env=env)
+        line_at: dict[int, float] = {}
+        alarm_frame = alarm_at = None
+        for line in mon.stdout:
+            now = time.time()
+            event = json.loads(line)
+            if event["type"] == "metrics" and event["region"] == "II":
+                line_at[event["frame"]] = now
+            elif event["type"] == "alarm":
+                alarm_frame = event["detected_frame"]
+                alarm_at = now
+            elif event["type"] == "lag":
+                print(f"monitor reported lag: {event}", file=sys.stderr)
+        mon.wait(timeout=60)
+        flushed = {}
+        for line in writer.stderr:
+            k, w = line.split()
+            flushed[int(k)] = float(w)
+        writer.wait(timeout=60)
+    lat = np.array([(line_at[k] - flushed[k]) * 1e3 for k in sorted(flushed) if k in line_at])
+    return {
+        "alarm_latency_median_ms": float(np.median(lat)),
+        "alarm_latency_p99_ms": float(np.percentile(lat, 99)),
+        "alarm_latency_max_ms": float(lat.max()),
+        "alarm_latency_this_alarm_ms": (float((alarm_at - flushed[alarm_frame]) * 1e3)
+                                        if alarm_frame is not None else None),
+        "live_frames": int(len(lat)),
+        "live_pace_s": pace,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--frames", type=int, default=30, help="frames for the igraph timings")
+    ap.add_argument("--nx-frames", type=int, default=3, help="frames for the networkx timings")
+    ap.add_argument("--live-frames", type=int, default=200)
+    ap.add_argument("--pace", type=float, default=0.05, help="writer's wall seconds per frame")
+    args = ap.parse_args()
+    result = speed(args.frames, args.nx_frames)
+    result.update(latency(args.live_frames, args.live_frames * 2 // 3, args.pace))
+    result["cpu_count"] = os.cpu_count()
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f"{k:40s} {v:.3f}" if isinstance(v, float) else f"{k:40s} {v}")
+
+
+if __name__ == "__main__":
+    main()
