@@ -1,0 +1,247 @@
+"""Strength-reduction safety factor (paper section 4.2, eqs. 13-15).
+
+The tangential bond strength and tan(friction angle) are divided by k (the normal bond
+strength is kept); the slope's safety factor is the critical k: the largest k at which it is
+still stable. The paper's failure criterion: at the end of the loading period the velocity of
+the slope-top point E has not returned to (near) zero. Here "near zero" is a parameter
+(``velocity_threshold``, m/s), and two alternatives are reported beside it for every run: the
+bond-break rate and the grains' kinetic energy over the end of the run.
+
+The search is a bisection per position on [k_min, k_max]; the positions' runs of one round go
+to the executor together, so they run in parallel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from sim.frame import Frame
+from sim.scenario import Scenario, load_scenario
+
+from .runs import RunOutcome, ensure_runs
+from .session import ReplayResult, replay_log
+
+
+@dataclass
+class Bisection:
+    """Bisection for the critical k of a monotone failure test (stable below, failed above).
+
+    Evaluate ``next_k()`` and ``record(k, failed)`` until ``done``. The ends are evaluated
+    first; if ``k_min`` already fails, or ``k_max`` does not, the search stops there and
+    ``bracketed`` is False.
+
+    Examples
+    --------
+    >>> b = Bisection(1.0, 1.5, 0.005)
+    >>> while not b.done:
+    ...     k = b.next_k()
+    ...     _ = b.record(k, k > 1.1234)
+    >>> round(b.stable, 4), round(b.failed, 4), b.bracketed
+    (1.1211, 1.125, True)
+    """
+
+    k_min: float
+    k_max: float
+    tolerance: float
+    history: list[tuple[float, bool]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not (0 < self.k_min < self.k_max) or not math.isfinite(self.k_max):
+            raise ValueError(f"need 0 < k_min < k_max, got k_min={self.k_min!r}, k_max={self.k_max!r}")
+        if not self.tolerance > 0:
+            raise ValueError(f"tolerance must be > 0, got {self.tolerance!r}")
+        self.stable: float | None = None  # largest k seen stable
+        self.failed: float | None = None  # smallest k seen failed
+        self._stop = False
+
+    @property
+    def bracketed(self) -> bool:
+        return self.stable is not None and self.failed is not None
+
+    @property
+    def done(self) -> bool:
+        return self._stop or (self.bracketed and self.failed - self.stable <= self.tolerance)
+
+    @property
+    def critical(self) -> float | None:
+        """F_s: the largest k found stable (eq. 15), or None when even k_min fails."""
+        return self.stable
+
+    def next_k(self) -> float:
+        tried = {k for k, _ in self.history}
+        if self.k_min not in tried:
+            return self.k_min
+        if self.k_max not in tried:
+            return self.k_max
+        return 0.5 * (self.stable + self.failed)
+
+    def record(self, k: float, failed: bool) -> "Bisection":
+        self.history.append((k, bool(failed)))
+        if failed:
+            self.failed = k if self.failed is None else min(self.failed, k)
+            if k == self.k_min:
+                self._stop = True  # unstable already at k_min
+        else:
+            self.stable = k if self.stable is None else max(self.stable, k)
+            if k == self.k_max:
+                self._stop = True  # stable even at k_max
+        return self
+
+
+def _kinetic_energy(frame: Frame, density: float) -> float:
+    """Translational + rotational kinetic energy of the grains (spheres), J."""
+    p = frame.particles
+    m = density * 4.0 / 3.0 * math.pi * p.radius**3
+    inertia = 0.4 * m * p.radius**2
+    return float(0.5 * np.sum(m * (p.vx**2 + p.vy**2)) + 0.5 * np.sum(inertia * p.omega**2))
+
+
+def failure_measures(result: ReplayResult, window: float) -> dict[str, float]:
+    """Measures of a run's end state over its last ``window`` seconds.
+
+    ``final_e_speed_m_s``: mean |v| of the E probe; ``break_rate_per_s``: bond breaks per s;
+    ``kinetic_energy_j``: the grains' kinetic energy at the last frame.
+    """
+    t_end = result.last_frame.t if result.last_frame is not None else 0.0
+    tail = [s for s in result.probe if s.t >= t_end - window]
+    speed = float(np.mean([math.hypot(s.vx, s.vy) for s in tail])) if tail else math.nan
+    breaks = sum(1 for b in result.breaks if b.t >= t_end - window)
+    ke = _kinetic_energy(result.last_frame, result.scenario.material.density) if result.last_frame else math.nan
+    return {"final_e_speed_m_s": speed, "break_rate_per_s": breaks / window if window > 0 else math.nan,
+            "kinetic_energy_j": ke}
+
+
+def e_settle_time(result: ReplayResult, threshold: float) -> float | None:
+    """When the E probe's speed falls below ``threshold`` (m/s) after its peak and stays there."""
+    peak = result.summary.e_peak_time_s
+    if peak is None:
+        return None
+    after = [(s.t, math.hypot(s.vx, s.vy)) for s in result.probe if s.t >= peak]
+    settle = None
+    for t, v in after:
+        if v < threshold:
+            settle = t if settle is None else settle
+        else:
+            settle = None
+    return settle
+
+
+@dataclass
+class SrmResult:
+    """Per-position bisections, every run's row, and the overall factor."""
+
+    positions: dict[str, Bisection]
+    rows: list[dict[str, Any]]
+    velocity_threshold: float
+
+    @property
+    def fs(self) -> float | None:
+        """The slope's safety factor: the smallest critical k over the positions."""
+        vals = [b.critical for b in self.positions.values() if b.critical is not None]
+        return min(vals) if vals else None
+
+    def to_json(self) -> dict[str, Any]:
+        per = {}
+        for pos, b in self.positions.items():
+            crit_rows = [r for r in self.rows if r["position"] == pos and r["k"] == b.critical]
+            crit = crit_rows[0] if crit_rows else {}
+            per[pos] = {"fs": b.critical, "first_failed_k": b.failed, "bracketed": b.bracketed,
+                        "e_settle_time_s": crit.get("e_settle_time_s"),
+                        "alarm_time_s": crit.get("alarm_time_s"),
+                        "settle_minus_alarm_s": _diff(crit.get("e_settle_time_s"), crit.get("alarm_time_s")),
+                        "runs": len([r for r in self.rows if r["position"] == pos])}
+        return {"fs": self.fs, "velocity_threshold_m_s": self.velocity_threshold, "positions": per,
+                "runs": self.rows}
+
+
+def _diff(a, b):
+    return None if a is None or b is None else a - b
+
+
+def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", "B", "C"),
+        k_min: float = 1.0, k_max: float = 1.5, tolerance: float = 0.005,
+        velocity_threshold: float = 1e-3, window: float | None = None, workers: int | None = 1,
+        scheduler: str | None = None, runs_dir=None, cache_dir=None,
+        on_run: Callable[[RunOutcome], None] | None = None) -> SrmResult:
+    """Find the critical strength-reduction factor for each position by bisection.
+
+    Parameters
+    ----------
+    velocity_threshold : m/s; a run failed when the E probe's mean speed over the last
+        ``window`` seconds (default 5% of the run) is above this
+    workers, scheduler : where runs go (:func:`replay.execute.executor`)
+    """
+    from sim.packing import load_or_build_pile
+
+    from .execute import executor
+
+    base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if not velocity_threshold > 0:
+        raise ValueError(f"velocity_threshold must be > 0 m/s, got {velocity_threshold!r}")
+    window = window if window is not None else 0.05 * base.run.duration
+    searches = {p: Bisection(k_min, k_max, tolerance) for p in positions}
+    load_or_build_pile(base, cache_dir)  # packed once (k = 1), before workers need it
+    rows: list[dict[str, Any]] = []
+    with executor(workers, scheduler) as pool:
+        while True:
+            todo = {p: b.next_k() for p, b in searches.items() if not b.done}
+            if not todo:
+                break
+            scen = [replace(base.with_overrides(plate_position=p), strength_reduction=k) for p, k in todo.items()]
+            outcomes = ensure_runs(scen, runs_dir=runs_dir, pool=pool, cache_dir=cache_dir, on_done=on_run)
+            for (p, k), o in zip(todo.items(), outcomes):
+                if o.error:
+                    raise RuntimeError(f"srm run at {p}, k = {k:g} failed: {o.error}")
+                result = replay_log(o.log)
+                m = failure_measures(result, window)
+                failed = m["final_e_speed_m_s"] > velocity_threshold
+                searches[p].record(k, failed)
+                rows.append({"position": p, "k": k, "failed": failed, **m,
+                             "e_settle_time_s": e_settle_time(result, velocity_threshold),
+                             "alarm_time_s": result.summary.alarm_time_s,
+                             "e_peak_time_s": result.summary.e_peak_time_s,
+                             "bonds_broken": result.summary.bonds_broken, "log": str(o.log)})
+    return SrmResult(positions=searches, rows=rows, velocity_threshold=velocity_threshold)
+
+
+def srm_figure(result: SrmResult, folder, runs: Sequence[dict[str, Any]] | None = None):
+    """E probe speed histories across k, one panel per position (as the paper describes)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pathlib import Path
+
+    from sim.frame import ProbeSample
+    from sim.log import open_log
+
+    from . import figures
+
+    runs = list(runs if runs is not None else result.rows)
+    pos = list(result.positions)
+    fig, axes = plt.subplots(len(pos), 1, figsize=(7, 2.6 * len(pos)), sharex=True, layout="constrained",
+                             squeeze=False)
+    cmap = matplotlib.colormaps["viridis"]
+    ks = sorted({r["k"] for r in runs})
+    for ax, p in zip(axes[:, 0], pos):
+        for r in sorted((r for r in runs if r["position"] == p), key=lambda r: r["k"]):
+            with open_log(r["log"]) as log:
+                samples = log.scalars(ProbeSample)
+            t = np.array([s.t for s in samples])
+            v = np.array([math.hypot(s.vx, s.vy) for s in samples]) * figures.MM
+            colour = cmap((ks.index(r["k"])) / max(1, len(ks) - 1))
+            ax.plot(t, v, color=colour, lw=1, ls="-" if r["failed"] else "--", label=f"k = {r['k']:.4g}"
+                    + (" (failed)" if r["failed"] else ""))
+        ax.axhline(result.velocity_threshold * figures.MM, color="k", lw=0.6, ls=":")
+        ax.set_ylabel(f"{p}: E speed (mm/s)")
+        ax.set_yscale("log")
+        ax.legend(fontsize="x-small", ncols=2)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.suptitle(f"E probe speed across strength-reduction factors (F_s = {result.fs})")
+    files = figures.save(fig, Path(folder) / "srm_e_speed")
+    plt.close(fig)
+    return files

@@ -1,0 +1,47 @@
+import math
+
+import pytest
+
+from replay.srm import Bisection, e_settle_time
+
+
+@pytest.mark.parametrize("critical", [1.0123, 1.12, 1.333, 1.4999])
+def test_bisection_converges_to_a_known_critical_value(critical):
+    b = Bisection(1.0, 1.5, 0.005)
+    n = 0
+    while not b.done:
+        k = b.next_k()
+        b.record(k, k > critical)
+        n += 1
+    assert b.bracketed
+    assert b.stable <= critical < b.failed
+    assert b.failed - b.stable <= 0.005
+    assert n <= 2 + math.ceil(math.log2(0.5 / 0.005))
+
+
+def test_bisection_stops_when_not_bracketed():
+    b = Bisection(1.0, 1.5, 0.01)
+    b.record(b.next_k(), True)  # fails already at k_min
+    assert b.done and b.critical is None and not b.bracketed
+    b = Bisection(1.0, 1.5, 0.01)
+    b.record(b.next_k(), False)
+    b.record(b.next_k(), False)  # stable even at k_max
+    assert b.done and b.critical == 1.5 and not b.bracketed
+
+
+@pytest.mark.parametrize("args", [(1.5, 1.0, 0.01), (0.0, 1.0, 0.01), (1.0, 1.5, 0.0)])
+def test_bisection_rejects_bad_parameters(args):
+    with pytest.raises(ValueError):
+        Bisection(*args)
+
+
+def test_e_settle_time_is_when_speed_stays_below_threshold():
+    from types import SimpleNamespace
+
+    from sim.frame import ProbeSample
+
+    speeds = [0.0, 0.002, 0.01, 0.004, 0.0005, 0.002, 0.0004, 0.0002, 0.0001]
+    probe = [ProbeSample(t=0.1 * k, vx=0.0, vy=-v, n=1) for k, v in enumerate(speeds)]
+    result = SimpleNamespace(probe=probe, summary=SimpleNamespace(e_peak_time_s=0.2))
+    assert e_settle_time(result, 1e-3) == pytest.approx(0.6)
+    assert e_settle_time(result, 1e-5) is None
