@@ -1,0 +1,185 @@
+"""Benchmark of the frame log (sim.log): encode/decode cost, bytes per frame, follow latency.
+
+Synthetic frames the size of the paper's pile: 1637 grains on a jittered triangular lattice
+(ids in order, one radius, small velocities) and ~4000 contacts (neighbour pairs, random
+forces, most bonded), so compression sees data shaped like the simulator's.
+
+    python benchmarks/bench_log.py [--frames 200] [--latency-frames 1000] [--json]
+
+Follow latency: a writer process writes one frame every ``--interval`` s and records
+``time.monotonic()`` (system-wide on Linux) just before ``write_frame`` and just after it
+returns (flushed); this process follows the file and records when each frame is yielded.
+Figures are noisy on a shared machine: compare the ratios within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from sim.frame import Contacts, Frame, Particles, ProbeSample  # noqa: E402
+from sim.log import LogWriter, _decode_frame, _encode_frame, follow_log, open_log  # noqa: E402
+
+N_PARTICLES, N_CONTACTS = 1637, 4000
+
+
+def synthetic_frame(index: int, seed: int = 0) -> Frame:
+    """A paper-sized frame: jittered triangular lattice of 3 mm grains, neighbour contacts."""
+    rng = np.random.default_rng([seed, index])
+    d = 0.003
+    cols = 60
+    k = np.arange(N_PARTICLES)
+    row, col = np.divmod(k, cols)
+    x = -0.09 + col * d + (row % 2) * d / 2 + rng.normal(0, 1e-5, N_PARTICLES)
+    y = -0.0585 + row * d * np.sqrt(3) / 2 + rng.normal(0, 1e-5, N_PARTICLES)
+    i = rng.integers(0, N_PARTICLES - cols - 1, N_CONTACTS)
+    j = i + rng.choice([1, cols, cols + 1], N_CONTACTS)
+    fn_contact = rng.exponential(2.0, N_CONTACTS)
+    bonded = (rng.random(N_CONTACTS) < 0.9).astype(np.uint8)
+    fn_bond = np.where(bonded == 1, rng.normal(0.0, 1.0, N_CONTACTS), 0.0)
+    particles = Particles.from_arrays(id=k, x=x, y=y, vx=rng.normal(0, 1e-4, N_PARTICLES),
+                                      vy=rng.normal(0, 1e-4, N_PARTICLES),
+                                      omega=rng.normal(0, 1e-2, N_PARTICLES),
+                                      radius=np.full(N_PARTICLES, d / 2))
+    contacts = Contacts.from_arrays(i=i, j=j, fn=fn_contact + fn_bond, fn_contact=fn_contact,
+                                    fn_bond=fn_bond, ft=rng.exponential(0.5, N_CONTACTS), bonded=bonded)
+    return Frame(index=index, t=1e-3 * index, particles=particles, contacts=contacts)
+
+
+def _per_call(fn, n: int) -> float:
+    """Median seconds per call over n calls."""
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def bench_codec(frames: list[Frame]) -> dict[str, float]:
+    blobs = [_encode_frame(f) for f in frames]
+    n = len(frames)
+    enc = _per_call(lambda: _encode_frame(frames[0]), n)
+    dec = _per_call(lambda: _decode_frame(blobs[0], "bench"), n)
+    return {"arrow_encode_ms": enc * 1e3, "arrow_decode_ms": dec * 1e3,
+            "arrow_message_bytes": len(blobs[0])}
+
+
+def bench_file(frames: list[Frame], folder: Path, compression: str) -> dict[str, float]:
+    path = folder / f"bench-{compression}.mcap"
+    times = []
+    with LogWriter(path, {"name": "bench"}, "bench", compression=compression) as w:
+        for f in frames:
+            t0 = time.perf_counter()
+            w.write_frame(f)
+            times.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for k in range(len(frames)):
+            w.write_probe(ProbeSample(t=f.t, vx=1e-4, vy=-1e-4, n=12))
+        probe = (time.perf_counter() - t0) / len(frames)
+    size = path.stat().st_size
+    with open_log(path) as log:
+        t0 = time.perf_counter()
+        count = sum(1 for _ in log.frames())
+        read = (time.perf_counter() - t0) / count
+        t0 = time.perf_counter()
+        log.frame_at(frames[len(frames) // 2].t)
+        seek = time.perf_counter() - t0
+    return {f"{compression}_write_frame_ms": statistics.median(times) * 1e3,
+            f"{compression}_write_probe_ms": probe * 1e3,
+            f"{compression}_read_frame_ms": read * 1e3,
+            f"{compression}_frame_at_ms": seek * 1e3,
+            f"{compression}_bytes_per_frame": (size - 0) / len(frames)}
+
+
+def _writer(path: str, n: int, interval: float, times_path: str) -> None:
+    frames = [synthetic_frame(k % 10) for k in range(10)]
+    stamps = np.zeros((n, 2))
+    with LogWriter(path, {"name": "bench"}, "bench") as w:
+        next_at = time.monotonic()
+        for k in range(n):
+            f = frames[k % 10]
+            frame = Frame(index=k, t=1e-3 * k, particles=f.particles, contacts=f.contacts)
+            stamps[k, 0] = time.monotonic()
+            w.write_frame(frame)
+            stamps[k, 1] = time.monotonic()
+            next_at += interval
+            time.sleep(max(0.0, next_at - time.monotonic()))
+    np.save(times_path, stamps)
+
+
+def bench_follow(folder: Path, n: int, interval: float) -> dict[str, float]:
+    path, stamps_path = folder / "follow.mcap", folder / "stamps.npy"
+    proc = subprocess.Popen([sys.executable, __file__, "--writer", str(path), str(n), str(interval),
+                             str(stamps_path)])
+    seen = np.full(n, np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for record in follow_log(path, wait_timeout=120):
+            if isinstance(record, Frame):
+                seen[record.index] = time.monotonic()
+    if proc.wait() != 0:
+        raise SystemExit("writer process failed")
+    stamps = np.load(stamps_path)
+    after_flush = (seen - stamps[:, 1]) * 1e3
+    from_write = (seen - stamps[:, 0]) * 1e3
+    return {"follow_frames": int(np.isfinite(seen).sum()),
+            "follow_latency_ms_median": float(np.median(after_flush)),
+            "follow_latency_ms_p99": float(np.percentile(after_flush, 99)),
+            "follow_latency_from_write_call_ms_median": float(np.median(from_write)),
+            "follow_latency_from_write_call_ms_p99": float(np.percentile(from_write, 99)),
+            "writer_write_frame_ms_median": float(np.median((stamps[:, 1] - stamps[:, 0]) * 1e3))}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=200, help="frames for the codec/file figures")
+    ap.add_argument("--latency-frames", type=int, default=1000)
+    ap.add_argument("--interval", type=float, default=0.005, help="s between frames in the follow test")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args()
+    frames = [synthetic_frame(k) for k in range(args.frames)]
+    result: dict[str, float] = {"particles": N_PARTICLES, "contacts": N_CONTACTS}
+    result.update(bench_codec(frames))
+    with tempfile.TemporaryDirectory() as tmp:
+        for compression in ("none", "lz4"):
+            result.update(bench_file(frames, Path(tmp), compression))
+        result["lz4_over_none_bytes"] = result["lz4_bytes_per_frame"] / result["none_bytes_per_frame"]
+        result["lz4_over_none_write"] = result["lz4_write_frame_ms"] / result["none_write_frame_ms"]
+        result.update(bench_follow(Path(tmp), args.latency_frames, args.interval))
+    result["cpus"] = os.cpu_count() or 0
+    if args.json:
+        print(json.dumps(result))
+        return
+    print(f"frame: {N_PARTICLES} particles, {N_CONTACTS} contacts; Arrow IPC message "
+          f"{result['arrow_message_bytes'] / 1e3:.1f} kB")
+    print(f"  encode {result['arrow_encode_ms']:.3f} ms   decode {result['arrow_decode_ms']:.3f} ms (median per frame)")
+    for c in ("none", "lz4"):
+        print(f"  {c:>4}: write_frame (encode+flush) {result[f'{c}_write_frame_ms']:.3f} ms, "
+              f"read {result[f'{c}_read_frame_ms']:.3f} ms/frame, {result[f'{c}_bytes_per_frame'] / 1e3:.1f} kB/frame, "
+              f"probe sample {result[f'{c}_write_probe_ms']:.3f} ms, frame_at {result[f'{c}_frame_at_ms']:.3f} ms")
+    print(f"  lz4/none: bytes {result['lz4_over_none_bytes']:.2f}, write time {result['lz4_over_none_write']:.2f}")
+    print(f"follow ({result['follow_frames']} frames, one every {args.interval * 1e3:g} ms, two processes):")
+    print(f"  flush -> yield      median {result['follow_latency_ms_median']:.2f} ms, "
+          f"p99 {result['follow_latency_ms_p99']:.2f} ms")
+    print(f"  write call -> yield median {result['follow_latency_from_write_call_ms_median']:.2f} ms, "
+          f"p99 {result['follow_latency_from_write_call_ms_p99']:.2f} ms")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--writer":
+        _writer(sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), sys.argv[5])
+    else:
+        main()
