@@ -136,13 +136,15 @@ def _seeds(text: str) -> list[int]:
               help="How close the alarm onset must be to the E peak, s (paper: 0.01 s).")
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
               help="Simulations run in parallel (local processes).")
+@click.option("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler to run the simulations on.")
 @click.option("--no-rest-run", is_flag=True, help="Skip the quiet run (pile at rest) for false alarms.")
 @click.option("--runs-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Run-log cache (default $SLOPEWATCH_CACHE/runs or ~/.cache/slopewatch/runs).")
 @click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write the table (Markdown, Parquet) and every figure into this folder.")
 @click.option("--json", "as_json", is_flag=True, help="Print rows and checks as one JSON object.")
-def validate(scenario: str, positions: str, seeds: str, tolerance: float, workers: int, no_rest_run: bool,
+def validate(scenario: str, positions: str, seeds: str, tolerance: float, workers: int, scheduler: str | None,
+             no_rest_run: bool,
              runs_dir: Path | None, report_dir: Path | None, as_json: bool) -> None:
     """Check the alarm against the E velocity peak for plate positions A-D (paper sections 3-4).
 
@@ -165,15 +167,115 @@ def validate(scenario: str, positions: str, seeds: str, tolerance: float, worker
     ctx = _warnings_to_stderr()
     try:
         v = run_validation(scenario, positions=_positions(positions), seeds=_seeds(seeds), tolerance=tolerance,
-                           workers=workers, runs_dir=runs_dir, quiet_run=not no_rest_run, on_run=on_run,
+                           workers=workers, scheduler=scheduler, runs_dir=runs_dir, quiet_run=not no_rest_run, on_run=on_run,
                            on_pack=on_pack)
         if report_dir is not None:
             files = write_report(v, report_dir)
             click.echo(f"wrote {len(files)} report files to {report_dir}", err=True)
-    except (ScenarioError, ValueError) as exc:
+    except (ScenarioError, ValueError, RuntimeError) as exc:
         raise click.ClickException(str(exc)) from None
     finally:
         ctx.__exit__(None, None, None)
     click.echo(json.dumps(v.to_json()) if as_json else table_markdown(v))
     if not v.passed:
         raise SystemExit(1)
+
+
+_workers_option = click.option("--workers", type=click.IntRange(min=1), default=None,
+                               help="Local worker processes (default: the number of cores).")
+_scheduler_option = click.option("--scheduler", default=None, metavar="ADDRESS",
+                                 help="Dask scheduler (tcp://HOST:8786) to run on instead of local workers.")
+
+
+@click.command()
+@click.option("--scenario", default="paper", show_default=True, metavar="paper|quick|FILE")
+@click.option("--positions", default="A,B,C", show_default=True, help="Plate positions, comma-separated.")
+@click.option("--k-min", type=float, default=1.0, show_default=True, help="Lower end of the k search.")
+@click.option("--k-max", type=float, default=1.5, show_default=True, help="Upper end of the k search.")
+@click.option("--tolerance", type=float, default=0.005, show_default=True, help="Bisection stops at this k bracket.")
+@click.option("--velocity-threshold", type=float, default=1.0, show_default=True,
+              help="Failed when the E probe's mean speed at the end of the run exceeds this, mm/s.")
+@_workers_option
+@_scheduler_option
+@click.option("--runs-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Run-log cache (default $SLOPEWATCH_CACHE/runs).")
+@click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Write the run table (Parquet) and the E speed figure here.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def srm(scenario, positions, k_min, k_max, tolerance, velocity_threshold, workers, scheduler, runs_dir,
+        report_dir, as_json):
+    """Strength-reduction safety factor F_s for each plate position (paper section 4.2).
+
+    Bisects k (tangential bond strength and tan(friction) divided by k) between --k-min and
+    --k-max; a run failed when the E velocity has not returned to near zero at its end.
+    """
+    from sim.scenario import ScenarioError
+
+    from .srm import srm as run_srm, srm_figure
+
+    def on_run(o):
+        what = "reused" if o.reused else ("FAILED: " + o.error if o.error else "simulated")
+        click.echo(f"  run {o.scenario.plate.position} k={o.scenario.strength_reduction:.5g}: {what}", err=True)
+
+    ctx = _warnings_to_stderr()
+    try:
+        result = run_srm(scenario, positions=_positions(positions), k_min=k_min, k_max=k_max, tolerance=tolerance,
+                         velocity_threshold=velocity_threshold * 1e-3, workers=workers, scheduler=scheduler,
+                         runs_dir=runs_dir, on_run=on_run)
+        if report_dir is not None:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            report_dir.mkdir(parents=True, exist_ok=True)
+            cols = list(result.rows[0]) if result.rows else []
+            pq.write_table(pa.table({c: [r[c] for r in result.rows] for c in cols}), report_dir / "srm_runs.parquet")
+            srm_figure(result, report_dir)
+    except (ScenarioError, ValueError, RuntimeError) as exc:
+        raise click.ClickException(str(exc)) from None
+    finally:
+        ctx.__exit__(None, None, None)
+    j = result.to_json()
+    if as_json:
+        click.echo(json.dumps(j))
+        return
+    click.echo(f"F_s = {j['fs']}  (failure: E speed > {velocity_threshold:g} mm/s at the end of the run)")
+    for p, d in j["positions"].items():
+        click.echo(f"  {p}: F_s {d['fs']}, first failed k {d['first_failed_k']}, E settles at "
+                   f"{_fmt_s(d['e_settle_time_s'])}, alarm onset {_fmt_s(d['alarm_time_s'])} ({d['runs']} runs)")
+    click.echo("  k        position  failed  E speed (mm/s)  breaks/s   kinetic energy (J)")
+    for r in sorted(j["runs"], key=lambda r: (r["position"], r["k"])):
+        click.echo(f"  {r['k']:<8.5g} {r['position']:<9} {str(r['failed']):<7} {r['final_e_speed_m_s'] * 1e3:<15.4g} "
+                   f"{r['break_rate_per_s']:<10.4g} {r['kinetic_energy_j']:.4g}")
+
+
+@click.command()
+@click.argument("spec", type=click.Path(dir_okay=False, path_type=Path))
+@_workers_option
+@_scheduler_option
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("sweep-out"),
+              show_default=True, help="Output folder: sweep.parquet, runs/, figures.")
+def sweep(spec, workers, scheduler, out):
+    """Run a parameter sweep from a TOML SPEC (cartesian product); resumable.
+
+    Each run is simulated, monitored and summarised into OUT/sweep.parquet; an interrupted
+    sweep continues where it stopped, and a failed run is recorded with its error.
+    """
+    from .sweep import SweepError, load_sweep, run_sweep, sweep_figures
+
+    def on_row(row, n, total):
+        params = ", ".join(f"{k}={row[k]}" for k in spec_obj.parameters)
+        what = f"FAILED: {row['error']}" if row.get("error") else (
+            f"alarm {_fmt_s(row['alarm_time_s'])}, E peak {_fmt_s(row['e_peak_time_s'])}")
+        click.echo(f"[{n}/{total}] {params}: {what}", err=True)
+
+    ctx = _warnings_to_stderr()
+    try:
+        spec_obj = load_sweep(spec)
+        rows = run_sweep(spec_obj, out, workers=workers, scheduler=scheduler, on_row=on_row)
+        sweep_figures(rows, list(spec_obj.parameters), out)
+    except (SweepError, ValueError, RuntimeError) as exc:
+        raise click.ClickException(str(exc)) from None
+    finally:
+        ctx.__exit__(None, None, None)
+    failed = sum(1 for r in rows if r.get("error"))
+    click.echo(f"{len(rows)} runs in {out / 'sweep.parquet'} ({failed} failed)")
