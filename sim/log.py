@@ -51,6 +51,7 @@ from __future__ import annotations
 import bisect
 import dataclasses
 import fcntl
+import functools
 import io
 import json
 import math
@@ -90,6 +91,7 @@ __all__ = [
     "LogFile",
     "LogFollower",
     "LogFormatError",
+    "LogStream",
     "LogTruncatedWarning",
     "LogWriter",
     "McapJsonWriter",
@@ -460,7 +462,7 @@ class LogWriter:
     target : path, ``"-"`` (stdout) or a binary file object
         A path is created/truncated and held under an exclusive ``flock`` until
         :meth:`finish`, so a follower can tell a live writer from a dead one.
-    scenario : dict
+    scenario : dict or Scenario
         ``Scenario.to_dict()`` (SI), written first as metadata and as ``scenario.json``.
     code_version : str
         Version of the code that produced the run.
@@ -474,6 +476,8 @@ class LogWriter:
 
     def __init__(self, target: str | os.PathLike | IO[bytes], scenario: dict[str, Any],
                  code_version: str, *, compression: str = "none"):
+        if hasattr(scenario, "to_dict"):  # a sim.scenario.Scenario
+            scenario = scenario.to_dict()
         scenario_json = json.dumps(_json_safe(scenario), sort_keys=True, allow_nan=False)
         self._out = _McapOut(target, compression, flush_each=True)
         w = self._out.writer
@@ -735,7 +739,8 @@ class _Splitter:
             if self.state in ("magic", "tail"):
                 have = bytes(buf[:8])
                 if have != MAGIC[:len(have)]:
-                    what = "not an MCAP file (bad magic" if self.state == "magic" else "corrupt file (bad closing magic"
+                    what = ("not an MCAP file (bad magic" if self.state == "magic"
+                            else "corrupt file (bad closing magic")
                     raise LogFormatError(f"{self.name}: {what} at byte {self.offset})")
                 if len(have) < 8:
                     return
@@ -1058,7 +1063,7 @@ def follow_log(path: str | os.PathLike, poll_interval: float = 0.002,
     return LogFollower(path, poll_interval, stall_timeout, wait_timeout)
 
 
-class _StreamReader(_MetaView):
+class LogStream(_MetaView):
     """Iterator over the records of a pipe or stdin (see :func:`read_stream`)."""
 
     def __init__(self, stream: IO[bytes]):
@@ -1068,7 +1073,7 @@ class _StreamReader(_MetaView):
         self.finished = False
         self._iter = self._run()
 
-    def __iter__(self) -> "_StreamReader":
+    def __iter__(self) -> "LogStream":
         return self
 
     def __next__(self) -> Record:
@@ -1111,7 +1116,7 @@ def read_stream(binary_file: IO[bytes]) -> Iterator[Record]:
     At EOF without a RunEnd, warns with :class:`LogTruncatedWarning`. The returned iterator
     has ``scenario``/``code_version``/``format_version`` once the first record is out.
     """
-    return _StreamReader(binary_file)
+    return LogStream(binary_file)
 
 
 # --- finished and crashed files -----------------------------------------------------------
@@ -1333,7 +1338,8 @@ class LogFile(_MetaView):
     def scalars(self, kind: type) -> list:
         """All records of one scalar kind, e.g. ``log.scalars(ProbeSample)``, in write order."""
         if kind not in _SCALARS:
-            raise ValueError(f"{kind!r} is not a scalar record type ({', '.join(c.__name__ for c in _SCALARS)})")
+            names = ", ".join(c.__name__ for c in _SCALARS)
+            raise ValueError(f"{kind!r} is not a scalar record type ({names})")
         wanted = {cid for cid, ch in self._decoder.channels.items() if ch.topic == _SCALARS[kind][0]}
         return [r for ref in self._refs if ref.channels is None or ref.channels & wanted
                 for r in self._decode_ref(ref, wanted)]
@@ -1342,12 +1348,12 @@ class LogFile(_MetaView):
         frames = list(self._decode_ref(self._frame_refs[k], self._frame_ch))
         return frames[-1 if last else 0]  # type: ignore[return-value]
 
-    @property
+    @functools.cached_property
     def t_start(self) -> float | None:
         """Time of the first frame, s (None without frames)."""
         return self._frame_near(0, False).t if self._frame_refs else None
 
-    @property
+    @functools.cached_property
     def t_end(self) -> float | None:
         """Time of the last frame, s (None without frames)."""
         return self._frame_near(len(self._frame_refs) - 1, True).t if self._frame_refs else None
@@ -1359,7 +1365,10 @@ class LogFile(_MetaView):
         """
         if not self._frame_refs:
             raise LookupError(f"{self.name}: the log holds no frames")
-        k = max(0, bisect.bisect_right(self._frame_starts, _ns(t) if t > 0 else 0) - 1)
+        if math.isnan(t):
+            raise ValueError("frame_at: t is NaN")
+        target = _ns(t) if 0 < t < math.inf else (0 if t <= 0 else math.inf)
+        k = max(0, bisect.bisect_right(self._frame_starts, target) - 1)
         while True:
             frames = [f for f in self._decode_ref(self._frame_refs[k], self._frame_ch)]
             before = [f for f in frames if f.t <= t]

@@ -88,7 +88,7 @@ def test_frame_at_seeks_nearest_frame_at_or_before(finished):
             assert log.frame_at(f.t).index == f.index
             assert log.frame_at(f.t + 0.0004).index == f.index  # between frames: the earlier
         assert log.frame_at(-1.0).index == 0  # before the first frame: the first
-        assert log.frame_at(10.0).index == frames[-1].index
+        assert log.frame_at(10.0).index == log.frame_at(math.inf).index == frames[-1].index
         assert_records_equal([log.frame_at(0.002)], [frames[2]])
 
 
@@ -148,6 +148,12 @@ def test_stock_mcap_reader_opens_our_file(finished):
     assert summary.statistics.message_count == len(want)
 
 
+def test_reading_a_log_imports_no_numba():
+    code = ("import sys, sim.log, sim.cli_log; from sim.log import open_log, follow_log;"
+            "sys.exit(1 if 'numba' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
 def test_same_records_give_same_bytes(tmp_path, records):
     write_log(tmp_path / "a.mcap", records)
     write_log(tmp_path / "b.mcap", records)
@@ -180,6 +186,17 @@ def test_writer_rejects_misuse(tmp_path):
         w.write_frame(make_frame(2, 0.004))
     with _quiet_open(tmp_path / "m.mcap") as log:
         assert log.frame_count == 1 and log.run_end == RunEnd(t=0.002, frames=1, status="finished")
+
+
+def test_writer_accepts_a_scenario_object():
+    from sim.scenario import Scenario
+
+    buf = io.BytesIO()
+    with LogWriter(buf, Scenario(seed=7), CODE_VERSION) as w:
+        w.write_frame(make_frame(0, 0.0))
+    stream = read_stream(io.BytesIO(buf.getvalue()))
+    assert [type(r) for r in stream] == [Frame, RunEnd]
+    assert Scenario.from_dict(stream.scenario) == Scenario(seed=7)
 
 
 def test_exception_in_with_block_writes_error_run_end(tmp_path):
