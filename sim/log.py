@@ -732,7 +732,7 @@ class _Splitter:
         del self.buf[:n]
         self.offset += n
 
-    def records(self) -> Iterator[tuple[int, int, bytes]]:
+    def records(self) -> Iterator[tuple[int, int, memoryview]]:
         """Yield ``(offset, opcode, body)`` for each complete record buffered."""
         buf = self.buf
         while True:
@@ -759,7 +759,9 @@ class _Splitter:
                 if len(buf) < 9 + length:
                     return
                 offset = self.offset
-                body = bytes(buf[9:9 + length])
+                # one copy, header included: the record starts on an aligned address, which
+                # puts a chunk's first message data on an 8-byte boundary (Arrow views need it)
+                body = memoryview(buf[:9 + length])[9:]
                 self._consume(9 + length)
                 if opcode == Opcode.FOOTER:
                     self.state = "tail"
@@ -809,7 +811,7 @@ class _Decoder:
     def _corrupt(self, what: str, offset: int) -> LogFormatError:
         return LogFormatError(f"{self.name}: corrupt {what} record at byte {offset}")
 
-    def consume(self, offset: int, opcode: int, body: bytes) -> list[_Message]:
+    def consume(self, offset: int, opcode: int, body: bytes | memoryview) -> list[_Message]:
         view = memoryview(body)
         c = _Cursor(view)
         try:
@@ -1301,7 +1303,7 @@ class LogFile(_MetaView):
         if opcode not in (Opcode.CHUNK, Opcode.MESSAGE):
             raise LogFormatError(f"{self.name}: the index points at byte {ref.offset}, "
                                  "which holds no chunk (corrupt index)")
-        return self._decoder.consume(ref.offset, opcode, bytes(body))
+        return self._decoder.consume(ref.offset, opcode, body)
 
     def _decode_ref(self, ref: _ChunkRef, channels: set[int] | None = None) -> Iterator[Record]:
         for msg in self._messages(ref):
