@@ -219,6 +219,10 @@ def test_a_second_writer_on_a_live_log_is_refused(tmp_path):
             LogWriter(path, SCENARIO, CODE_VERSION)
         w.write_frame(make_frame(1, 0.001))  # the live log was not clobbered
     assert _quiet_open(path).frame_count == 2
+    # a regular file handed over as a file object (e.g. stdout redirected to a file) is locked too
+    with open(tmp_path / "redirected.mcap", "wb") as f, LogWriter(f, SCENARIO, CODE_VERSION) as w:
+        with pytest.raises(OSError, match="another process is writing"):
+            LogWriter(tmp_path / "redirected.mcap", SCENARIO, CODE_VERSION)
 
 
 # --- crashed and cut files -------------------------------------------------------------------
