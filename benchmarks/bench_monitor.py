@@ -162,6 +162,40 @@ def latency(frames: int, crack: int, pace: float) -> dict:
     }
 
 
+def false_alarms(samples: int = 100_000, seed: int = 20261213) -> dict:
+    """Alarms of the default JumpDetector per 100k samples of noise with no jump (restarted
+    after each alarm), with the default relative floor (noise 1 % of the level) and without
+    it (unit noise, the robust-sigma rule alone)."""
+    from monitor.detectors import JumpDetector
+
+    rng = np.random.default_rng(seed)
+
+    def ar1(phi):
+        e = rng.standard_normal(samples) * np.sqrt(1 - phi**2)
+        x = np.empty(samples)
+        x[0] = rng.standard_normal()
+        for k in range(1, samples):
+            x[k] = phi * x[k - 1] + e[k]
+        return x
+
+    noises = {"gaussian": rng.standard_normal(samples), "student_t3": rng.standard_t(3, samples),
+              "ar1_0.9": ar1(0.9)}
+
+    def count(series, **kw):
+        n, det = 0, JumpDetector(**kw)
+        for k, v in enumerate(series):
+            det.update(k * 1e-3, v)
+            if det.alarm is not None:
+                n, det = n + 1, JumpDetector(**kw)
+        return n * 100_000 / samples
+
+    out = {}
+    for name, x in noises.items():
+        out[f"false_alarms_per_100k_{name}_1pct"] = count(10 + 0.1 * x)
+        out[f"false_alarms_per_100k_{name}_no_floor"] = count(10 + x, min_relative_scale=0.0)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -169,9 +203,12 @@ def main() -> None:
     ap.add_argument("--nx-frames", type=int, default=3, help="frames for the networkx timings")
     ap.add_argument("--live-frames", type=int, default=200)
     ap.add_argument("--pace", type=float, default=0.05, help="writer's wall seconds per frame")
+    ap.add_argument("--no-false-alarms", action="store_true", help="skip the detector noise runs")
     args = ap.parse_args()
     result = speed(args.frames, args.nx_frames)
     result.update(latency(args.live_frames, args.live_frames * 2 // 3, args.pace))
+    if not args.no_false_alarms:
+        result.update(false_alarms())
     result["cpu_count"] = os.cpu_count()
     if args.json:
         print(json.dumps(result))
