@@ -40,6 +40,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -66,9 +67,7 @@ BED_AREA_FRACTION_GUESS = 0.84
 DROP_SPACING = 1.15
 #: At most this many batches of rain fill the bed.
 MAX_RAIN_BATCHES = 8
-#: A batch of rain counts as landed below this mean speed, m/s ...
-RAIN_REST_SPEED = 0.01
-#: ... or this long after the free-fall time from the top of the box, s.
+#: A batch of rain falls for its free-fall time from the top of the box plus this, s.
 RAIN_SETTLE_EXTRA = 0.05
 #: Settling is checked for rest this often, s of simulated time.
 REST_CHECK_INTERVAL = 0.002
@@ -179,11 +178,13 @@ def drop_lattice(scenario: Scenario, rng: np.random.Generator, y_start: float,
 _NOT_PHYSICS = {"cli.py", "log.py", "run.py", "__init__.py", "frame.py"}  # top-level sim/ files
 
 
+@functools.lru_cache(maxsize=1)
 def source_fingerprint() -> str:
     """Hash of the simulator's physics source (``sim/**/*.py`` but the I/O and CLI modules).
 
     Goes into the pile cache keys and the code version written into logs, so a cached pile is
-    never reused by a changed engine.
+    never reused by a changed engine. Computed once per process: the code that runs is the code
+    that was imported.
     """
     h = hashlib.sha256(f"packing-format-{PACKING_FORMAT}".encode())
     root = Path(__file__).parent
@@ -289,7 +290,8 @@ class PackedPile:
         """An :class:`~sim.engine.Engine` on this pile with the run's scenario (k, dt), at time t."""
         from .engine import Engine
 
-        engine = Engine.from_state(scenario, self.state)
+        # a copy: the pile is shared by every run started from it and must stay as packed
+        engine = Engine.from_state(scenario, {k: v.copy() for k, v in self.state.items()})
         engine.t = float(t)
         return engine
 
@@ -380,14 +382,16 @@ def build_bed(scenario: Scenario, progress: PackProgress | None = None) -> Packe
         if new_r.size == 0:
             raise PackingError(f"pile.height_mm = {s.pile.height * 1e3:g}: the box is too low to rain enough "
                                f"grains for it; lower the pile")
-        pos = np.vstack([pos, new_pos])
+        pos = np.vstack([_inside_walls(s, pos, radii), new_pos])
         radii = np.concatenate([radii, new_r])
         # small random velocities break the lattice symmetry during the fall
         vel = np.vstack([vel, rng.normal(0.0, 0.01, new_pos.shape)])
         omega = np.concatenate([omega, np.zeros(new_r.size)])
         engine = Engine(s, pos, radii, velocities=vel, omega=omega, t=simulated)
         fall = math.sqrt(2 * max(s.box.y_floor + s.box.height - y_start, d) / max(s.run.gravity, 1e-9))
-        dt_sim, mean, at_rest = settle(engine, fall + RAIN_SETTLE_EXTRA, RAIN_REST_SPEED, f"rain {batch + 1}", progress)
+        # every batch falls its full time: the mean speed of the whole bed would call a batch
+        # landed while its grains are still in the air
+        dt_sim, mean, at_rest = settle(engine, fall + RAIN_SETTLE_EXTRA, 0.0, f"rain {batch + 1}", progress)
         simulated += dt_sim
         p = engine.particles()
         pos, vel, omega, radii = np.column_stack([p.x, p.y]), np.column_stack([p.vx, p.vy]), p.omega, p.radius
@@ -403,10 +407,21 @@ def build_bed(scenario: Scenario, progress: PackProgress | None = None) -> Packe
     return PackedPile(state=engine.state(), key=pile_key(scenario, "bed"), facts=facts)
 
 
+def _inside_walls(s: Scenario, pos: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Positions moved out of the walls and floor by their contact overlap (a new Engine
+    rejects grains crossing a wall; settled grains press into the floor by ~0.5 um)."""
+    out = pos.copy()
+    out[:, 0] = np.clip(out[:, 0], s.box.x_min + radii, s.box.x_max - radii)
+    out[:, 1] = np.maximum(out[:, 1], s.box.y_floor + radii)
+    return out
+
+
 def _lowest_column_top(s: Scenario, x: np.ndarray, y: np.ndarray, r: np.ndarray) -> float:
     """Lowest grain-top height over one-diameter columns across the box, m (bed flatness)."""
     d = s.pile.particle_diameter
-    edges = np.arange(s.box.x_min, s.box.x_max + d, d)
+    # columns of about one diameter between the centres' extreme positions, so none is empty
+    lo, hi = s.box.x_min + d / 2, s.box.x_max - d / 2
+    edges = np.linspace(lo, hi, max(2, int((hi - lo) // d) + 1))
     col = np.clip(np.digitize(x, edges) - 1, 0, edges.size - 2)
     tops = np.full(edges.size - 1, s.box.y_floor)
     np.maximum.at(tops, col, y + r)
@@ -444,10 +459,10 @@ def build_pile(scenario: Scenario, progress: PackProgress | None = None, *,
         raise PackingError(
             f"pile.height_mm = {s.pile.height * 1e3:g}: the settled bed reaches only "
             f"{(bed.facts['bed_top_min_m'] - s.box.y_floor) * 1e3:.1f} mm; lower the pile")
-    p = Engine.from_state(s, bed.state).particles()
-    keep = inside_profile(s, p.x, p.y, p.radius)
-    pos = np.column_stack([p.x[keep], p.y[keep]])
-    radii = p.radius[keep]
+    bed_pos, bed_r = bed.state["positions"], bed.state["radii"]
+    keep = inside_profile(s, bed_pos[:, 0], bed_pos[:, 1], bed_r)
+    pos = _inside_walls(s, bed_pos[keep], bed_r[keep])
+    radii = bed_r[keep]
     fixed = boundary_mask(s, pos[:, 0], pos[:, 1])
     # velocities start at zero: the bed was at rest and the removed grains' pressure is gone
     engine = Engine(s, pos, radii, fixed=fixed)

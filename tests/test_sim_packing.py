@@ -143,7 +143,7 @@ def test_bed_key_ignores_carving_and_bonding(paper):
 
 def test_pile_key_is_stable_across_calls_and_tracks_the_source(paper, monkeypatch):
     assert pile_key(paper) == pile_key(load_scenario("paper"))
-    monkeypatch.setattr(packing, "source_fingerprint", lambda: "changed-engine")
+    monkeypatch.setattr(packing, "source_fingerprint", lambda: "changed-engine")  # an edited engine
     changed = pile_key(paper)
     monkeypatch.undo()
     assert changed != pile_key(paper)
