@@ -1,4 +1,38 @@
 """slopewatch.monitor: force-chain networks, per-region metrics, detectors and the online loop.
 
-The monitor reads frames only through :mod:`sim.log`; it never imports numba.
+The monitor reads frames only through :mod:`sim.log`; it never imports numba. Public names
+are re-exported here and imported on first use (PEP 562), so ``slopewatch monitor --help``
+does not pay for igraph.
 """
+
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "EdgeRule": "network", "EDGE_RULES": "network", "DEFAULT_EDGE_RULE": "network",
+    "make_edge_rule": "network",
+    "Region": "regions", "RegionLayout": "regions", "RegionError": "regions",
+    "Membership": "regions", "default_regions": "regions", "load_regions": "regions",
+    "NetworkMetrics": "metrics", "METRIC_NAMES": "metrics", "graph_metrics": "metrics",
+    "networkx_metrics": "metrics",
+    "Alarm": "detectors", "Detector": "detectors", "JumpDetector": "detectors", "DETECTORS": "detectors",
+    "Monitor": "online", "MonitorError": "online", "MetricsEvent": "online", "AlarmEvent": "online",
+    "LagEvent": "online", "Summary": "online", "LagMeter": "online", "run": "online",
+    "open_records": "online", "TextSink": "online", "JsonLinesSink": "online",
+    "ParquetSink": "online", "McapSink": "online", "metrics_table": "online",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return __all__

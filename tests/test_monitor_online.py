@@ -253,3 +253,12 @@ def test_offline_file_stream_and_live_follow_are_identical(scenario, log_path, t
     assert live == ref
     assert live[-1]["frames"] == FRAMES and live[-1]["alarm_time_s"] == pytest.approx(CRACK * 1e-3)
     assert not math.isnan(live[0]["avg_degree"])
+
+
+def test_monitoring_a_log_never_imports_numba(log_path):
+    code = ("import sys; from monitor.online import Monitor, open_records, run; "
+            f"records, s = open_records({str(log_path)!r}); run(records, Monitor(s)); "
+            "print('numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
