@@ -76,3 +76,11 @@ def test_pair_keys_round_trip():
     i, j = rng.integers(0, 2**31 - 1, 100), rng.integers(0, 2**31 - 1, 100)
     e = keys_to_edges(pair_keys(i, j))
     assert (e[:, 0] == np.minimum(i, j)).all() and (e[:, 1] == np.maximum(i, j)).all()
+
+
+def test_sorted_unique_equals_numpy():
+    from monitor.network import sorted_unique
+    rng = np.random.default_rng(3)
+    for n in (0, 1, 2, 50, 1000):
+        k = rng.integers(0, 40, n).astype(np.int64)
+        assert sorted_unique(k).tolist() == np.unique(k).tolist()
