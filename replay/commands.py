@@ -5,6 +5,7 @@ Libraries are imported inside the command bodies so ``slopewatch --help`` stays 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import warnings
 from pathlib import Path
@@ -12,14 +13,18 @@ from pathlib import Path
 import click
 
 
-def _warnings_to_stderr():
-    """Show library warnings (e.g. a truncated log) as one stderr line each."""
+@contextlib.contextmanager
+def _cli_errors(*errors: type[BaseException]):
+    """Library warnings (e.g. a truncated log) as one stderr line each; ``errors`` (and
+    ValueError) as one-line click errors."""
     def show(message, category, filename, lineno, file=None, line=None):
         click.echo(f"warning: {message}", err=True)
-    ctx = warnings.catch_warnings()
-    ctx.__enter__()
-    warnings.showwarning = show
-    return ctx
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        try:
+            yield
+        except (ValueError, *errors) as exc:
+            raise click.ClickException(str(exc)) from None
 
 
 @click.command()
@@ -43,13 +48,8 @@ def demo(folder: Path, scenario: str, position: str, seed: int | None, every: in
 
     from .demo import run_demo
 
-    ctx = _warnings_to_stderr()
-    try:
+    with _cli_errors(ScenarioError, RuntimeError, OSError):
         run_demo(folder, scenario=scenario, position=position, seed=seed, every=every, echo=click.echo)
-    except (ScenarioError, RuntimeError, ValueError, OSError) as exc:
-        raise click.ClickException(str(exc)) from None
-    finally:
-        ctx.__exit__(None, None, None)
 
 
 @click.command()
@@ -71,8 +71,7 @@ def replay(log: Path, plots: Path | None, as_json: bool, speed: float | None, ed
 
     from .session import replay_log
 
-    ctx = _warnings_to_stderr()
-    try:
+    with _cli_errors(LogFormatError, MonitorError):
         monitor = None
         if edge_rule is not None:
             with open_log(log) as lf:
@@ -85,10 +84,6 @@ def replay(log: Path, plots: Path | None, as_json: bool, speed: float | None, ed
 
             written = run_figures(result, plots)
             click.echo(f"wrote {len(written)} figure files to {plots}", err=True)
-    except (LogFormatError, MonitorError, ValueError) as exc:
-        raise click.ClickException(str(exc)) from None
-    finally:
-        ctx.__exit__(None, None, None)
     if as_json:
         click.echo(json.dumps(result.to_json()))
     else:
@@ -164,18 +159,13 @@ def validate(scenario: str, positions: str, seeds: str, tolerance: float, worker
     def on_pack(s):
         click.echo(f"pile for seed {s.seed} (packed once, then cached) ...", err=True)
 
-    ctx = _warnings_to_stderr()
-    try:
+    with _cli_errors(ScenarioError, RuntimeError):
         v = run_validation(scenario, positions=_positions(positions), seeds=_seeds(seeds), tolerance=tolerance,
                            workers=workers, scheduler=scheduler, runs_dir=runs_dir, quiet_run=not no_rest_run, on_run=on_run,
                            on_pack=on_pack)
         if report_dir is not None:
             files = write_report(v, report_dir)
             click.echo(f"wrote {len(files)} report files to {report_dir}", err=True)
-    except (ScenarioError, ValueError, RuntimeError) as exc:
-        raise click.ClickException(str(exc)) from None
-    finally:
-        ctx.__exit__(None, None, None)
     click.echo(json.dumps(v.to_json()) if as_json else table_markdown(v))
     if not v.passed:
         raise SystemExit(1)
@@ -217,8 +207,7 @@ def srm(scenario, positions, k_min, k_max, tolerance, velocity_threshold, worker
         what = "reused" if o.reused else ("FAILED: " + o.error if o.error else "simulated")
         click.echo(f"  run {o.scenario.plate.position} k={o.scenario.strength_reduction:.5g}: {what}", err=True)
 
-    ctx = _warnings_to_stderr()
-    try:
+    with _cli_errors(ScenarioError, RuntimeError):
         result = run_srm(scenario, positions=_positions(positions), k_min=k_min, k_max=k_max, tolerance=tolerance,
                          velocity_threshold=velocity_threshold * 1e-3, workers=workers, scheduler=scheduler,
                          runs_dir=runs_dir, on_run=on_run)
@@ -230,10 +219,6 @@ def srm(scenario, positions, k_min, k_max, tolerance, velocity_threshold, worker
             cols = list(result.rows[0]) if result.rows else []
             pq.write_table(pa.table({c: [r[c] for r in result.rows] for c in cols}), report_dir / "srm_runs.parquet")
             srm_figure(result, report_dir)
-    except (ScenarioError, ValueError, RuntimeError) as exc:
-        raise click.ClickException(str(exc)) from None
-    finally:
-        ctx.__exit__(None, None, None)
     j = result.to_json()
     if as_json:
         click.echo(json.dumps(j))
@@ -268,14 +253,9 @@ def sweep(spec, workers, scheduler, out):
             f"alarm {_fmt_s(row['alarm_time_s'])}, E peak {_fmt_s(row['e_peak_time_s'])}")
         click.echo(f"[{n}/{total}] {params}: {what}", err=True)
 
-    ctx = _warnings_to_stderr()
-    try:
+    with _cli_errors(SweepError, RuntimeError):
         spec_obj = load_sweep(spec)
         rows = run_sweep(spec_obj, out, workers=workers, scheduler=scheduler, on_row=on_row)
         sweep_figures(rows, list(spec_obj.parameters), out)
-    except (SweepError, ValueError, RuntimeError) as exc:
-        raise click.ClickException(str(exc)) from None
-    finally:
-        ctx.__exit__(None, None, None)
     failed = sum(1 for r in rows if r.get("error"))
     click.echo(f"{len(rows)} runs in {out / 'sweep.parquet'} ({failed} failed)")
