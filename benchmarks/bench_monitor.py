@@ -193,6 +193,19 @@ def false_alarms(samples: int = 100_000, seed: int = 20261213) -> dict:
     for name, x in noises.items():
         out[f"false_alarms_per_100k_{name}_1pct"] = count(10 + 0.1 * x)
         out[f"false_alarms_per_100k_{name}_no_floor"] = count(10 + x, min_relative_scale=0.0)
+    # quiet runs: a fresh detector on each of 1000 runs of 200 samples (warm-up included)
+    runs, length = 1000, 200
+    gens = {"gaussian": lambda: rng.standard_normal(length), "student_t3": lambda: rng.standard_t(3, length)}
+    for name, gen in gens.items():
+        series = [gen() for _ in range(runs)]
+        for label, scale, floor in (("1pct", 0.1, 0.01), ("no_floor", 1.0, 0.0)):
+            hits = 0
+            for x in series:
+                det = JumpDetector(min_relative_scale=floor)
+                for k, v in enumerate(10 + scale * x):
+                    det.update(k * 1e-3, v)
+                hits += det.alarm is not None
+            out[f"quiet_runs_with_alarm_{name}_{label}"] = hits / runs
     return out
 
 

@@ -133,7 +133,7 @@ class JumpDetector(Detector):
         Absolute floor of ``scale`` (>= 0), in the metric's units.
     """
 
-    def __init__(self, threshold: float = 6.0, window: int = 50, warmup: int = 20, hold: int = 3,
+    def __init__(self, threshold: float = 6.0, window: int = 50, warmup: int = 5, hold: int = 3,
                  direction: str = "both", min_relative_scale: float = 0.01, min_scale: float = 0.0):
         super().__init__()
         _check("threshold", threshold, isinstance(threshold, (int, float)) and threshold > 0, "must be > 0")

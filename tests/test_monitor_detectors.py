@@ -69,9 +69,11 @@ def test_a_spike_is_not_sustained():
 
 def test_warmup_holds_the_alarm_back():
     x = noisy(100, 4)
-    x[10:] += 5.0                              # before the 20-sample warm-up ends
-    a = feed(JumpDetector(), x).alarm
+    x[10:] += 5.0                              # before a 20-sample warm-up ends
+    a = feed(JumpDetector(warmup=20), x).alarm
     assert a is None or a.onset_index >= 20
+    # the default warm-up (5 samples) sees it at once: a crack can come early in a run
+    assert feed(JumpDetector(), x).alarm.onset_index == 10
 
 
 def test_nan_values_carry_no_information():
