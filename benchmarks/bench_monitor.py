@@ -36,15 +36,17 @@ from pathlib import Path
 import numpy as np
 
 
-def _per_frame_ms(make_monitor, frames, repeats=3) -> float:
-    best = np.inf
+def _per_frame_ms(make_monitor, frames, repeats=1) -> float:
+    """Median over frames of the per-frame time (the median shrugs off load spikes of the
+    shared machine; networkx is timed the same way)."""
+    times = []
     for _ in range(repeats):
         mon = make_monitor()
-        t0 = time.perf_counter()
         for f in frames:
+            t0 = time.perf_counter()
             mon.process(f)
-        best = min(best, (time.perf_counter() - t0) / len(frames))
-    return best * 1e3
+            times.append(time.perf_counter() - t0)
+    return float(np.median(times)) * 1e3
 
 
 def _networkx_same_work(n, edges) -> None:
@@ -71,8 +73,9 @@ def _networkx_ms(scenario, frames, layout, reference: bool = False) -> float:
     compute = networkx_metrics if reference else _networkx_same_work
 
     rule = make_edge_rule("persistent")
-    t0 = time.perf_counter()
+    times = []
     for f in frames:
+        t0 = time.perf_counter()
         edges = rule.edges(f.contacts)
         masks = layout.masks(f.particles.x, f.particles.y)
         for mask in masks:
@@ -81,7 +84,8 @@ def _networkx_ms(scenario, frames, layout, reference: bool = False) -> float:
             local = np.full(len(mask), -1)
             local[members] = np.arange(len(members))
             compute(len(members), np.column_stack((local[edges[sel, 0]], local[edges[sel, 1]])))
-    return (time.perf_counter() - t0) / len(frames) * 1e3
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)) * 1e3
 
 
 def speed(n_frames: int, nx_frames: int) -> dict:
@@ -101,7 +105,7 @@ def speed(n_frames: int, nx_frames: int) -> dict:
         "ms_per_frame_region_ii": _per_frame_ms(lambda: Monitor(s, regions=only_ii), frames),
         "ms_per_frame_all_regions": _per_frame_ms(lambda: Monitor(s, regions=five), frames),
         "ms_per_frame_pile": _per_frame_ms(lambda: Monitor(s, regions=pile, watch=[("pile", "avg_shortest_path")]),
-                                           frames, repeats=1),
+                                           frames[:max(3, len(frames) // 3)]),
     }
     nx_all = _networkx_ms(s, frames[:nx_frames], five)
     nx_ii = _networkx_ms(s, frames[:nx_frames], only_ii)
