@@ -262,3 +262,28 @@ def test_monitoring_a_log_never_imports_numba(log_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
+
+
+@pytest.mark.slow
+def test_quick_run_between_a_and_b_alarms_at_the_bond_break_burst(tmp_path, quick_pile, pile_cache):
+    """A real quick run at x = -27.5 mm (between quick's A and B, not a validation position):
+    the alarm's onset comes with the first burst of bond breaks, before the E velocity peak."""
+    from sim.frame import BondBreak
+    from sim.log import open_log
+    from sim.run import run_scenario
+
+    from sim.scenario import Scenario
+
+    s = load_scenario("quick").with_overrides(plate_position=-0.0275)
+    path = tmp_path / "q.mcap"
+    run_scenario(s, path, pile=quick_pile, cache_dir=pile_cache)
+    log = open_log(path)
+    records = list(log.records())
+    mon = Monitor(Scenario.from_dict(log.scenario))
+    for r in records:
+        mon.process(r)
+    summary = mon.summary()
+    breaks = sorted(r.t for r in records if isinstance(r, BondBreak))
+    assert summary.alarm_time_s is not None
+    assert breaks and abs(summary.alarm_time_s - breaks[0]) <= 2 * s.run.frame_interval + 0.01
+    assert summary.alarm_time_s < summary.e_peak_time_s
