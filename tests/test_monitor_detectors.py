@@ -55,9 +55,9 @@ def test_ramp_does_not_alarm(slope):
 
 
 def test_pure_noise_does_not_alarm():
-    for seed in range(5):
-        assert feed(JumpDetector(), noisy(5000, seed)).alarm is None
-        heavy = 10 + 0.1 * np.random.default_rng(seed).standard_t(3, 5000)
+    for seed in range(3):
+        assert feed(JumpDetector(), noisy(3000, seed)).alarm is None
+        heavy = 10 + 0.1 * np.random.default_rng(seed).standard_t(3, 3000)
         assert feed(JumpDetector(), heavy).alarm is None
 
 

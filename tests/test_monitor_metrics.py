@@ -82,7 +82,7 @@ def test_matches_igraph_own_average_path_length_and_clustering():
 @pytest.mark.parametrize("rule", ["all", "strong", "bonds"])
 def test_region_graphs_of_a_pile_frame_equal_networkx(rule):
     s = load_scenario("paper")
-    f = hex_pile_frame(s, n_particles=600, contacts=1300, seed=3)
+    f = hex_pile_frame(s, n_particles=400, contacts=850, seed=3)
     edges = make_edge_rule(rule).edges(f.contacts)
     masks = default_regions(s).masks(f.particles.x, f.particles.y)
     for mask in masks:

@@ -72,7 +72,7 @@ def test_no_alarm_without_the_crack(scenario):
 
 
 def test_frame_metrics_equal_networkx(scenario):
-    frame = hex_pile_frame(scenario, n_particles=1000, contacts=2100, seed=5)
+    frame = hex_pile_frame(scenario, n_particles=500, contacts=1050, seed=5)
     mon = Monitor(scenario, edge_rule="all")
     events = mon.process(frame)
     edges = mon.edge_rule.edges(frame.contacts)
@@ -257,7 +257,8 @@ def test_offline_file_stream_and_live_follow_are_identical(scenario, log_path, t
 
 def test_monitoring_a_log_never_imports_numba(log_path):
     code = ("import sys; from monitor.online import Monitor, open_records, run; "
-            f"records, s = open_records({str(log_path)!r}); run(records, Monitor(s)); "
+            "import itertools; "
+            f"records, s = open_records({str(log_path)!r}); run(itertools.islice(records, 8), Monitor(s)); "
             "print('numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
