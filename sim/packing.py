@@ -65,6 +65,8 @@ BED_EXTRA_LAYERS = 2.0
 BED_AREA_FRACTION_GUESS = 0.84
 #: Lattice spacing of the dropped grains, in diameters (loose: they must not touch).
 DROP_SPACING = 1.15
+#: Rain starts at most this many box heights above the floor.
+RAIN_TOP = 2.0
 #: At most this many batches of rain fill the bed.
 MAX_RAIN_BATCHES = 8
 #: A batch of rain falls for its free-fall time from the top of the box plus this, s.
@@ -138,8 +140,8 @@ def drop_lattice(scenario: Scenario, rng: np.random.Generator, y_start: float,
                  n_max: int) -> tuple[np.ndarray, np.ndarray]:
     """Loose starting positions of one batch of rain: a jittered square lattice.
 
-    Rows start at ``y_start`` and go up to the top of the box (grains never start outside the
-    model); the lattice spacing is ``DROP_SPACING`` diameters and each grain is shifted at random
+    Rows start at ``y_start`` and go up to ``RAIN_TOP`` box heights above the floor (the box is
+    open at the top and its walls are unbounded upwards, so rain may start above it); the lattice spacing is ``DROP_SPACING`` diameters and each grain is shifted at random
     by up to half the free space, so no two grains touch. The fall and small random velocities
     (set by the caller) break the lattice order. At most ``n_max`` grains, lowest rows first.
 
@@ -158,7 +160,7 @@ def drop_lattice(scenario: Scenario, rng: np.random.Generator, y_start: float,
     d_max = p.particle_diameter * (1 + p.diameter_spread)
     s = DROP_SPACING * d_max
     n_cols = int((scenario.box.width - d_max) // s) + 1
-    y_top = scenario.box.y_floor + scenario.box.height
+    y_top = scenario.box.y_floor + RAIN_TOP * scenario.box.height
     n_rows = max(0, int((y_top - y_start - d_max) // s) + 1)
     ix, iy = np.meshgrid(np.arange(n_cols), np.arange(n_rows))
     x0 = scenario.box.x_min + d_max / 2 + (scenario.box.width - d_max - (n_cols - 1) * s) / 2
@@ -353,7 +355,8 @@ def settle(engine, t_limit: float, rest_speed: float, stage: str,
 def build_bed(scenario: Scenario, progress: PackProgress | None = None) -> PackedPile:
     """Stage 1: rain grains across the whole box in batches and let them settle (unbonded).
 
-    Each batch fills the box from just above the settled grains to the top of the box, falls
+    Each batch fills the space from just above the settled grains to ``RAIN_TOP`` box heights
+    (one batch is usually enough), falls
     and settles until nearly at rest; batches go on until the lowest column of the bed is
     ``BED_EXTRA_LAYERS`` grains above ``pile.height`` (the last batch is sized from the area
     fraction reached so far, so little is wasted). The final settling lasts
@@ -388,7 +391,7 @@ def build_bed(scenario: Scenario, progress: PackProgress | None = None) -> Packe
         vel = np.vstack([vel, rng.normal(0.0, 0.01, new_pos.shape)])
         omega = np.concatenate([omega, np.zeros(new_r.size)])
         engine = Engine(s, pos, radii, velocities=vel, omega=omega, t=simulated)
-        fall = math.sqrt(2 * max(s.box.y_floor + s.box.height - y_start, d) / max(s.run.gravity, 1e-9))
+        fall = math.sqrt(2 * max(RAIN_TOP * s.box.height - (y_start - s.box.y_floor), d) / max(s.run.gravity, 1e-9))
         # every batch falls its full time: the mean speed of the whole bed would call a batch
         # landed while its grains are still in the air
         dt_sim, mean, at_rest = settle(engine, fall + RAIN_SETTLE_EXTRA, 0.0, f"rain {batch + 1}", progress)

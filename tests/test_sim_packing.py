@@ -89,7 +89,7 @@ def test_drop_lattice_grains_do_not_overlap_and_stay_in_the_box(paper):
     b = paper.box
     assert pos.shape[0] > 100
     assert (pos[:, 0] - r >= b.x_min - 1e-12).all() and (pos[:, 0] + r <= b.x_max + 1e-12).all()
-    assert (pos[:, 1] - r >= y_start - 1e-12).all() and (pos[:, 1] + r <= b.y_floor + b.height + 1e-12).all()
+    assert (pos[:, 1] - r >= y_start - 1e-12).all() and (pos[:, 1] + r <= b.y_floor + packing.RAIN_TOP * b.height + 1e-12).all()
     d = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1))
     np.fill_diagonal(d, np.inf)
     assert (d - (r[:, None] + r[None, :]) > 0).all()
