@@ -69,7 +69,7 @@ DROP_SPACING = 1.15
 RAIN_TOP = 2.0
 #: At most this many batches of rain fill the bed.
 MAX_RAIN_BATCHES = 8
-#: A batch of rain falls for its free-fall time from the top of the box plus this, s.
+#: A batch of rain falls for its highest grain's free-fall time to the floor plus this, s.
 RAIN_SETTLE_EXTRA = 0.05
 #: Settling is checked for rest this often, s of simulated time.
 REST_CHECK_INTERVAL = 0.002
@@ -177,12 +177,14 @@ def drop_lattice(scenario: Scenario, rng: np.random.Generator, y_start: float,
 
 # --- cache keys ------------------------------------------------------------------------------
 
-_NOT_PHYSICS = {"cli.py", "log.py", "run.py", "__init__.py", "frame.py"}  # top-level sim/ files
+#: The modules whose source decides the pile: the engine and its kernels, the scenario, this.
+_PHYSICS_SOURCES = ("engine.py", "scenario.py", "packing.py", "kernels/**/*.py")
 
 
 @functools.lru_cache(maxsize=1)
 def source_fingerprint() -> str:
-    """Hash of the simulator's physics source (``sim/**/*.py`` but the I/O and CLI modules).
+    """Hash of the simulator's physics source (``_PHYSICS_SOURCES``: engine, kernels, scenario,
+    packing).
 
     Goes into the pile cache keys and the code version written into logs, so a cached pile is
     never reused by a changed engine. Computed once per process: the code that runs is the code
@@ -190,11 +192,10 @@ def source_fingerprint() -> str:
     """
     h = hashlib.sha256(f"packing-format-{PACKING_FORMAT}".encode())
     root = Path(__file__).parent
-    for path in sorted(root.rglob("*.py")):
-        rel = path.relative_to(root).as_posix()
-        if rel not in _NOT_PHYSICS:
-            h.update(rel.encode())
-            h.update(path.read_bytes())
+    paths = sorted({p for pattern in _PHYSICS_SOURCES for p in root.glob(pattern)})
+    for path in paths:
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(path.read_bytes())
     return h.hexdigest()[:12]
 
 
@@ -391,7 +392,8 @@ def build_bed(scenario: Scenario, progress: PackProgress | None = None) -> Packe
         vel = np.vstack([vel, rng.normal(0.0, 0.01, new_pos.shape)])
         omega = np.concatenate([omega, np.zeros(new_r.size)])
         engine = Engine(s, pos, radii, velocities=vel, omega=omega, t=simulated)
-        fall = math.sqrt(2 * max(RAIN_TOP * s.box.height - (y_start - s.box.y_floor), d) / max(s.run.gravity, 1e-9))
+        # free-fall time of the batch's highest grain to the floor: an upper bound for all
+        fall = math.sqrt(2 * max(float(new_pos[:, 1].max()) - s.box.y_floor, d) / max(s.run.gravity, 1e-9))
         # every batch falls its full time: the mean speed of the whole bed would call a batch
         # landed while its grains are still in the air
         dt_sim, mean, at_rest = settle(engine, fall + RAIN_SETTLE_EXTRA, 0.0, f"rain {batch + 1}", progress)
