@@ -24,12 +24,15 @@ import click
               help="TOML file of region polygons in mm (default: the five regions I-V).")
 @click.option("--membership", type=click.Choice(["initial", "current"]), default="initial", show_default=True,
               help="A grain's region: where it was in the first frame, or where it is now.")
+@click.option("--watch", "watch", multiple=True, metavar="METRIC",
+              help="Metric(s) of the alarm region the detector watches (repeatable; the first is the "
+                   "summary's alarm). Default avg_shortest_path; e.g. --watch avg_shortest_path --watch efficiency.")
 @click.option("--every", type=click.IntRange(min=1), default=1, show_default=True,
               help="Text output: print the alarm region's metrics every N frames.")
 @click.option("--stall-timeout", type=click.FloatRange(min=0, min_open=True), default=None,
               help="--follow: give up when the log has not grown for this many seconds.")
-def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file, membership, every,
-            stall_timeout):
+def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file, membership, watch,
+            every, stall_timeout):
     """Follow a frame log, print force-chain metrics and raise the instability alarm.
 
     LOG is a log file (finished, crashed, or with --follow still being written) or - for a
@@ -56,8 +59,10 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
             warnings.showwarning = show
             records, scenario = open_records(log, follow=follow, stdin=click.get_binary_stream("stdin"),
                                              stall_timeout=stall_timeout)
-            mon = Monitor(scenario, edge_rule=rule, regions=layout or default_regions(scenario),
-                          membership=membership, detector_factory=JumpDetector)
+            layout = layout or default_regions(scenario)
+            mon = Monitor(scenario, edge_rule=rule, regions=layout, membership=membership,
+                          watch=[(layout.alarm_region, m) for m in watch] if watch else None,
+                          detector_factory=JumpDetector)
             out = click.get_text_stream("stdout")
             sinks = [JsonLinesSink(out) if as_json else TextSink(out, region=mon.layout.alarm_region, every=every)]
             if metrics_out:

@@ -60,6 +60,17 @@ def test_user_regions_and_edge_rule(runner, log_path, tmp_path):
     assert events[-1]["alarm_region"] == "crest" and events[-1]["edge_rule"] == "all"
 
 
+def test_watch_more_metrics(runner, log_path):
+    result = runner.invoke(monitor, [str(log_path), "--json", "--watch", "avg_shortest_path",
+                                     "--watch", "efficiency"])
+    assert result.exit_code == 0, result.output
+    summary = [json.loads(s) for s in result.output.splitlines()][-1]
+    assert summary["alarm_metric"] == "avg_shortest_path"
+    assert {a["metric"] for a in summary["alarms"]} <= {"avg_shortest_path", "efficiency"}
+    bad = runner.invoke(monitor, [str(log_path), "--watch", "diameter"])
+    assert bad.exit_code == 1 and "watched metric 'diameter'" in bad.output
+
+
 @pytest.mark.parametrize("args, message", [
     (["{missing}"], "no such log file"),
     (["{log}", "--edge-rule", "nope"], "unknown edge rule"),
