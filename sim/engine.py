@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .frame import BondBreak, Contacts, Particles
@@ -80,6 +81,8 @@ class PlateMotion:
 
 #: neighbour-list skin as a fraction of the smallest radius (rebuild after skin/2 of travel)
 SKIN_FRACTION = 0.2
+#: below this many grains the kernels run on one thread (see ``threads``)
+PARALLEL_MIN_PARTICLES = 400
 #: blow-up check interval, steps (plus after every advance and every rebuild)
 CHECK_EVERY = 256
 _MODES = {BROKEN_TENSION: "tension", BROKEN_SHEAR: "shear"}
@@ -122,6 +125,10 @@ class Engine:
     omega : (N,) float64, rad/s, optional
     t : float, s
         Time of the given state.
+    threads : int, optional
+        Threads for the parallel kernels; default all of numba's threads when there are at
+        least :data:`PARALLEL_MIN_PARTICLES` grains, else 1 (for a few grains the cost of
+        waking threads every step exceeds the work).
 
     Raises
     ------
@@ -138,7 +145,7 @@ class Engine:
 
     def __init__(self, scenario: Scenario, positions: np.ndarray, radii: np.ndarray,
                  fixed: np.ndarray | None = None, velocities: np.ndarray | None = None,
-                 omega: np.ndarray | None = None, t: float = 0.0):
+                 omega: np.ndarray | None = None, t: float = 0.0, *, threads: int | None = None):
         self.scenario = scenario
         pos = _array(positions, "positions", (None, 2))
         n = pos.shape[0]
@@ -168,6 +175,11 @@ class Engine:
                              f"{self._radius[k]:.3g} m lies (half) beyond a wall or the floor of the box")
         self._vel[self._fixed] = 0.0
         self._omega[self._fixed] = 0.0
+        if threads is None:
+            threads = numba.config.NUMBA_NUM_THREADS if n >= PARALLEL_MIN_PARTICLES else 1
+        if not 1 <= int(threads) <= numba.config.NUMBA_NUM_THREADS:
+            raise ValueError(f"threads must be in 1..{numba.config.NUMBA_NUM_THREADS}, got {threads}")
+        self.threads = int(threads)
         mat = scenario.material
         self._mass = mat.density * 4.0 / 3.0 * math.pi * self._radius**3
         self._inertia = 0.4 * self._mass * self._radius**2
@@ -244,6 +256,14 @@ class Engine:
             raise ValueError(f"n_steps must be >= 0, got {n_steps}")
         out = np.zeros(3, np.int64)
         left = n_steps
+        threads_before = numba.get_num_threads()
+        numba.set_num_threads(self.threads)
+        try:
+            self._advance(left, out)
+        finally:
+            numba.set_num_threads(threads_before)
+
+    def _advance(self, left: int, out: np.ndarray) -> None:
         while left > 0:
             ks.run_steps(left, self._k, self._t_origin, CHECK_EVERY, self._pos, self._vel, self._omega,
                          self._radius, self._mass, self._inertia, self._fixed, self._pair_i, self._pair_j,
@@ -337,6 +357,15 @@ class Engine:
         self._wall_xi[:, 3] = 0.0
         self._plate_f[:] = 0.0
 
+    def prescribe_motion(self, ids, velocities, omega) -> None:
+        """Hold grains ``ids`` on a prescribed constant velocity ``(k, 2)`` m/s and spin
+        ``(k,)`` rad/s, whatever the forces (they become fixed; the boundary layer is the case
+        of zero velocity). Used to load bonds at a known rate."""
+        ids = np.asarray(ids, dtype=np.int64)
+        self._fixed[ids] = True
+        self._vel[ids] = np.asarray(velocities, dtype=np.float64).reshape(len(ids), 2)
+        self._omega[ids] = np.asarray(omega, dtype=np.float64).reshape(len(ids))
+
     def set_gravity(self, gx: float, gy: float) -> None:
         """Set the gravity vector (m/s^2; the scenario's is ``(0, -run.gravity)``).
 
@@ -357,6 +386,11 @@ class Engine:
         self._prm[P.PLATE_T0] = t0
 
     # --- views of the state (copies) ----------------------------------------------------
+    @property
+    def parameters(self) -> np.ndarray:
+        """The kernels' parameter vector (layout in :mod:`sim.kernels.params`), copy."""
+        return self._prm.copy()
+
     @property
     def n_particles(self) -> int:
         return int(self._pos.shape[0])
@@ -472,8 +506,9 @@ class Engine:
         if int(np.asarray(state["version"]).ravel()[0]) != _STATE_VERSION:
             raise ValueError(f"engine state: version {state['version']} is not {_STATE_VERSION}")
         g = {k: np.asarray(state[k]) for k in cls._STATE_KEYS}
-        e = cls(scenario, g["positions"], g["radii"], fixed=g["fixed"], velocities=g["velocities"],
-                omega=g["omega"])
+        e = cls(scenario, g["positions"], g["radii"], fixed=g["fixed"])
+        e._vel = np.array(g["velocities"], np.float64)  # fixed grains may have a prescribed motion
+        e._omega = np.array(g["omega"], np.float64)
         t_origin, k, steps, dt_saved = (float(v) for v in g["clock"])
         e._k = int(k) if e.dt == dt_saved else 0
         e._t_origin = t_origin if e.dt == dt_saved else t_origin + int(k) * dt_saved

@@ -248,3 +248,97 @@ def test_blow_up_is_reported_with_step_and_time(base):
     eng = Engine(s, np.array([[0.0, 0.0], [2 * R - 2e-4, 0.0]]), np.array([R, R]))
     with pytest.raises(BlowUpError, match=r"blew up at step \d+ \(t = .*smaller time step"):
         eng.advance(1000)
+
+
+# --- bonds --------------------------------------------------------------------------------
+
+
+def bonded_pair(s, v1, w0=0.0, w1=0.0):
+    """Two touching grains, bonded; grain 0 held, grain 1 moved at v1 (m/s), spins given."""
+    eng = Engine(s, np.array([[0.0, 0.0], [2 * R, 0.0]]), np.array([R, R]))
+    assert eng.form_bonds(1e-9) == 1
+    eng.prescribe_motion([0, 1], [[0.0, 0.0], v1], [w0, w1])
+    return eng
+
+
+def run_until_break(eng, max_steps=100000):
+    """Step until the bond breaks; returns (break record, last contact row before the break)."""
+    last = None
+    for _ in range(max_steps):
+        eng.advance(1)
+        breaks = eng.pop_bond_breaks()
+        if breaks:
+            return breaks[0], last
+        c = eng.contacts()
+        last = (float(c.fn_bond[0]), float(c.ft[0]), eng.t)
+    raise AssertionError("bond never broke")
+
+
+def test_bond_breaks_in_tension_at_its_normal_strength(base):
+    s = scenario(base, gravity=0.0)
+    v = 1e-3
+    eng = bonded_pair(s, [v, 0.0])
+    a = s.bond.area
+    kn_a = s.bond.normal_stiffness * s.bond.stiffness_scale * a
+    brk, (fn_last, _, t_last) = run_until_break(eng)
+    assert brk.mode == "tension" and (brk.i, brk.j) == (0, 1)
+    strength = s.effective_normal_strength * a  # N
+    increment = kn_a * v * eng.dt
+    assert -fn_last <= strength < -fn_last + increment * 1.000001
+    # the break is at the step whose force evaluation crossed the strength
+    n_cross = math.floor(strength / increment) + 1
+    assert brk.t == pytest.approx(n_cross * eng.dt - eng.dt, abs=1.5 * eng.dt)
+    assert brk.x == pytest.approx(R + 0.5 * (brk.t + eng.dt) * v, abs=2 * v * eng.dt)
+    assert eng.bond_tally() == (0, 1, 0)
+    assert len(eng.contacts()) == 0  # apart, unbonded: no longer listed
+
+
+def test_bond_breaks_in_shear_at_its_shear_strength_reduced_by_k(base):
+    for k in (1.0, 2.0):
+        s = replace(scenario(base, gravity=0.0), strength_reduction=k)
+        v = 1e-3
+        eng = bonded_pair(s, [0.0, v])
+        a = s.bond.area
+        kt_a = s.bond.tangential_stiffness * s.bond.stiffness_scale * a
+        brk, (_, ft_last, _) = run_until_break(eng)
+        assert brk.mode == "shear"
+        strength = s.bond.shear_strength * s.bond.strength_scale / k * a
+        assert ft_last <= strength < ft_last + kt_a * v * eng.dt * 1.000001
+        assert eng.bond_tally() == (0, 0, 1)
+
+
+def test_bond_breaks_in_bending_at_its_normal_strength(base):
+    # opposite spins: no tangential slip at the bond centre, pure bending about z
+    s = scenario(base, gravity=0.0)
+    w = 0.5
+    eng = bonded_pair(s, [0.0, 0.0], -w, w)
+    b = s.bond
+    inertia = math.pi * b.radius**4 / 4
+    kn_i = b.normal_stiffness * b.stiffness_scale * inertia
+    last_m = 0.0
+    for _ in range(100000):
+        eng.advance(1)
+        breaks = eng.pop_bond_breaks()
+        if breaks:
+            break
+        last_m = abs(eng._bond_state[0, 2])
+    assert breaks[0].mode == "tension"
+    m_limit = s.effective_normal_strength * inertia / b.radius  # N m
+    assert last_m <= m_limit < last_m + kn_i * 2 * w * eng.dt * 1.000001
+
+
+def test_damped_bond_carries_a_hanging_grain_below_strength(base):
+    # a grain hanging from a held grain by its bond: with bond damping the oscillation dies
+    # and the bond carries the weight, stretched by m g / (k_n A), without breaking
+    s = scenario(base, damping=0.5)
+    eng = Engine(s, np.array([[0.0, 0.0], [0.0, -2 * R]]), np.array([R, R]))
+    eng.form_bonds(1e-9)
+    eng.prescribe_motion([0], [[0.0, 0.0]], [0.0])
+    eng.advance(20000)
+    c = eng.contacts()
+    m = s.material.density * 4 / 3 * math.pi * R**3
+    assert c.bonded[0] == 1 and eng.bond_tally() == (1, 0, 0)
+    assert c.fn_bond[0] == pytest.approx(-m * s.run.gravity, rel=1e-3)
+    b = s.bond
+    stretch = m * s.run.gravity / (b.normal_stiffness * b.stiffness_scale * b.area)
+    assert eng.particles().y[1] == pytest.approx(-2 * R - stretch, abs=1e-3 * stretch)

@@ -11,7 +11,8 @@ Rolling friction (EDEM type A, torque ``-mu_r F_n R omega_hat`` per contact) is 
 resistance that brakes the spin towards zero but never reverses it within a step: the torque
 ``mu_r R sum(F_n)`` acting on ``|omega|`` is what makes it resist rather than drive.
 
-Fixed grains are held at zero velocity (they still feel, and exert, contact forces).
+Fixed grains keep their velocity and spin whatever the forces (kinematic grains; the boundary
+layer is the case of zero velocity). They still exert contact forces.
 
 Per-pair arrays (parallel to the neighbour list): ``pair_hist (P, 4)`` = tangential history xi
 (m), compressive contact normal force ``max(F_n, 0)`` (N), contact tangential force (N), touching flag (1.0 when the
@@ -284,22 +285,18 @@ def particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, pair_hist, p
     for k in numba.prange(n):
         roll = _gather_one(k, t, pos, vel, omega, radius, mass, pair_hist, pair_out, gptr, gcodes,
                            bond_out, bond_status, bptr, bcodes, wall_xi, force, torque, plate_f, prm)
-        if fixed[k]:
-            vel[k, 0] = 0.0
-            vel[k, 1] = 0.0
-            omega[k] = 0.0
-            continue
-        vel[k, 0] += dt * force[k, 0] / mass[k]
-        vel[k, 1] += dt * force[k, 1] / mass[k]
-        w = omega[k] + dt * torque[k] / inertia[k]
-        brake = dt * roll / inertia[k]
-        if w > brake:
-            w -= brake
-        elif w < -brake:
-            w += brake
-        else:
-            w = 0.0
-        omega[k] = w
+        if not fixed[k]:
+            vel[k, 0] += dt * force[k, 0] / mass[k]
+            vel[k, 1] += dt * force[k, 1] / mass[k]
+            w = omega[k] + dt * torque[k] / inertia[k]
+            brake = dt * roll / inertia[k]
+            if w > brake:
+                w -= brake
+            elif w < -brake:
+                w += brake
+            else:
+                w = 0.0
+            omega[k] = w
         pos[k, 0] += dt * vel[k, 0]
         pos[k, 1] += dt * vel[k, 1]
         dx = pos[k, 0] - ref_pos[k, 0]
