@@ -342,3 +342,115 @@ def test_damped_bond_carries_a_hanging_grain_below_strength(base):
     b = s.bond
     stretch = m * s.run.gravity / (b.normal_stiffness * b.stiffness_scale * b.area)
     assert eng.particles().y[1] == pytest.approx(-2 * R - stretch, abs=1e-3 * stretch)
+
+
+# --- plate ------------------------------------------------------------------------------
+
+
+def test_plate_presses_a_grain_with_the_hertz_force_of_its_overlap(base):
+    # a grain on the floor; the plate comes down onto it and stops: at rest the plate
+    # force is the Hertz force of the plate overlap, and the floor carries it plus the weight
+    s = scenario(base, restitution=0.3)
+    y = s.box.y_floor + R
+    eng = Engine(s, np.array([[0.0, y]]), np.array([R]))
+    speed, duration = 0.01, 2e-3
+    y0 = y + R + 5e-6
+    eng.set_plate(PlateMotion(x_center=0.001, y_bottom0=y0, width=0.004, speed=speed, load_duration=duration))
+    n = int(0.02 / eng.dt)
+    eng.advance(n)
+    xp, yp = eng.plate_position()
+    assert (xp, yp) == (0.001, pytest.approx(y0 - speed * duration, abs=1e-15))
+    fx, fy = eng.plate_force()
+    e_star, _, _ = hertz_constants(s)
+    gy = eng.particles().y[0]
+    delta_plate = R - (yp - gy)
+    assert delta_plate > 0
+    assert fy == pytest.approx(4 / 3 * e_star * math.sqrt(R) * delta_plate**1.5, rel=1e-3)
+    m = s.material.density * 4 / 3 * math.pi * R**3
+    delta_floor = R - (gy - s.box.y_floor)
+    assert 4 / 3 * e_star * math.sqrt(R) * delta_floor**1.5 == pytest.approx(fy + m * s.run.gravity, rel=1e-3)
+    assert abs(fx) < 1e-9 * fy
+
+
+def test_plate_edge_pushes_a_grain_sideways(base):
+    # a grain just outside the plate's right edge, below it: the edge (a corner) pushes it
+    # down and to the right, and the grain pushes the plate up and to the left
+    s = scenario(base, gravity=0.0, restitution=0.3)
+    eng = Engine(s, np.array([[0.003, 0.0]]), np.array([R]))
+    # the corner (0.002, 0.00101) is 1.42 mm from the centre: 80 um of overlap
+    eng.set_plate(PlateMotion(x_center=0.0, y_bottom0=0.00101, width=0.004, speed=0.05, load_duration=1.0))
+    eng.advance(1)
+    fx, fy = eng.plate_force()
+    assert fx < 0 < fy
+    assert fx / fy == pytest.approx(-1.0 / 1.01, rel=1e-6)  # along the corner-centre line
+    eng.advance(2000)
+    p = eng.particles()
+    assert p.vx[0] > 0 and p.vy[0] < 0
+
+
+# --- persistence --------------------------------------------------------------------------
+
+
+def small_bonded_pile(s, n_side=8):
+    """A bonded hex block of grains on the floor, bottom row fixed."""
+    pos = []
+    for row in range(n_side):
+        for col in range(n_side):
+            pos.append((-n_side * R + (2 * col + row % 2) * R, s.box.y_floor + R + row * math.sqrt(3) * R))
+    pos = np.array(pos)
+    fixed = pos[:, 1] < s.box.y_floor + 1.5 * R
+    eng = Engine(s, pos, np.full(len(pos), R), fixed=fixed)
+    eng.form_bonds(1e-5)
+    return eng
+
+
+def test_state_round_trip_resumes_bit_identically(base, tmp_path):
+    s = replace(base, bond=replace(base.bond, strength_scale=0.002))  # weak bonds: some break
+    eng = small_bonded_pile(s)
+    top = float(eng.particles().y.max()) + R
+    eng.set_plate(PlateMotion(x_center=0.0, y_bottom0=top + 1e-5, width=0.006, speed=0.2, load_duration=1.0))
+    eng.advance(1500)
+    path = tmp_path / "pile.npz"
+    np.savez(path, **eng.state())
+    with np.load(path, allow_pickle=False) as z:
+        resumed = Engine.from_state(s, dict(z))
+    for e in (eng, resumed):
+        e.advance(700)
+        e.advance(1800)
+    a, b = eng.state(), resumed.state()
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+    assert eng.t == resumed.t and eng.steps == resumed.steps
+    assert eng.plate_force() == resumed.plate_force()
+    ca, cb = eng.contacts(), resumed.contacts()
+    assert np.array_equal(ca.fn, cb.fn) and np.array_equal(ca.bonded, cb.bonded)
+    breaks = eng.pop_bond_breaks()
+    assert breaks == resumed.pop_bond_breaks()
+    assert len(breaks) > 0 and eng.bond_tally()[1] + eng.bond_tally()[2] == len(breaks)
+    assert all(b1.t <= b2.t for b1, b2 in zip(breaks, breaks[1:]))
+
+
+def test_threads_do_not_change_results(base):
+    s = replace(base, bond=replace(base.bond, strength_scale=0.002))
+    runs = []
+    for threads in (1, 2):
+        eng = small_bonded_pile(s)
+        eng = Engine.from_state(s, eng.state())
+        eng.threads = threads
+        eng.advance(1000)
+        runs.append(eng.state())
+    for k in runs[0]:
+        assert np.array_equal(runs[0][k], runs[1][k]), k
+
+
+def test_bonded_pile_settles_to_rest(base):
+    eng = small_bonded_pile(base)
+    eng.advance(int(0.01 / eng.dt))
+    ke1 = eng.kinetic_energy()
+    p1 = eng.particles()
+    eng.advance(int(0.01 / eng.dt))
+    p2 = eng.particles()
+    assert eng.kinetic_energy() <= ke1
+    assert np.abs(np.hypot(p2.vx, p2.vy)).max() < 1e-3
+    assert np.abs(p2.x - p1.x).max() < 1e-6  # no drift
