@@ -59,29 +59,32 @@ def bond_break_counts(breaks: Iterable[BondBreak], t_edges: np.ndarray) -> dict[
 
 @dataclass(frozen=True)
 class SlipSurface:
-    """The fitted slip (crack) surface: a straight band through the slope.
+    """The slip (crack) surface of a run, as read off its displacement field.
 
     Attributes
     ----------
     angle_deg : float
-        Angle of the band to the horizontal, degrees in (0, 90].
-    points : (K, 2) float64, m
-        Midpoints of the bonded/touching pairs that separate the sliding mass from the
-        stationary soil, to the slope side of the plate.
-    centre : (2,) float64, m
-        A point on the fitted line.
+        Angle to the horizontal of the chord from ``edge`` to ``toe``, degrees.
+    edge : (2,) float64, m
+        Where the crack starts: the plate's slope-side edge on the pile top.
+    toe : (2,) float64, m
+        Where the sliding mass leaves the face: the lowest grain on the face (in the first
+        frame) that moved more than the sliding threshold.
+    crest_drop : float, m
+        How far the grains that started at the crest moved down (positive = down).
     sliding : (N,) bool
-        Grains (by particle id) classed as part of the sliding mass.
+        Grains (by particle id) that moved more than the sliding threshold.
     """
 
     angle_deg: float
-    points: np.ndarray
-    centre: np.ndarray
+    edge: np.ndarray
+    toe: np.ndarray
+    crest_drop: float
     sliding: np.ndarray
 
 
 def displacement(first: Frame, last: Frame) -> np.ndarray:
-    """(N, 2) displacement of each grain (by id) between two frames, m."""
+    """(N, 2) displacement of each grain (by id) between two frames, m (NaN for ids missing)."""
     p0, p1 = first.particles, last.particles
     n = int(max(p0.id.max(), p1.id.max())) + 1
     x0 = np.full((n, 2), np.nan)
@@ -107,28 +110,52 @@ def fit_line_angle(points: np.ndarray) -> tuple[float, np.ndarray]:
     return angle, centre
 
 
-def slip_surface(first: Frame, last: Frame, *, plate_right_edge: float,
-                 min_displacement: float, min_points: int = 8) -> SlipSurface | None:
-    """Find the slip surface from the displacement field between two frames.
+def surface_grains(x: np.ndarray, y: np.ndarray, grain: float) -> np.ndarray:
+    """Grains within 1.5 grain diameters of the top of their one-diameter-wide column: the
+    pile's actual surface (the carved or settled one, not the designed profile)."""
+    col = np.floor((x - x.min()) / grain).astype(np.int64)
+    top = np.full(col.max() + 1, -np.inf)
+    np.maximum.at(top, col, y)
+    return y > top[col] - 1.5 * grain
 
-    A grain belongs to the sliding mass when it moved more than ``min_displacement`` (m).
-    The slip surface is where sliding and stationary grains that were in contact (or bonded)
-    in ``first`` meet; only pairs to the slope side of the plate (x > ``plate_right_edge``)
-    count, since the grains pressed straight down under the plate also move and would add the
-    plate's vertical punching edges. Returns None (no slip) when fewer than ``min_points``
-    such pairs exist.
+
+def slip_surface(first: Frame, last: Frame, scenario, *, min_displacement: float,
+                 min_crest_drop: float) -> SlipSurface | None:
+    """The slip surface between two frames of a run, or None when the slope did not slip.
+
+    The slope slipped when the soil that started at the crest (the grains within the E
+    probe radius of point E) moved down by more than ``min_crest_drop`` (m): a sliding wedge
+    carries the crest down the face, while a plate far from the crest only squeezes the soil
+    under it and heaves the crest (paper, position D). The slip surface is then taken as the
+    chord from the plate's slope-side edge on the pile top to the lowest grain on the face that
+    moved more than ``min_displacement`` (m), which is how a crack angle is read off a
+    displacement picture; the paper reports 63, 40 and 31 degrees for A, B and C.
+
+    Parameters
+    ----------
+    scenario : sim.scenario.Scenario
+        Geometry (pile top, face, crest, point E, plate).
     """
     d = displacement(first, last)
-    moved = np.linalg.norm(d, axis=1)
-    sliding = np.nan_to_num(moved, nan=0.0) > min_displacement
-    c = first.contacts
     p = first.particles
-    pos = np.full((len(sliding), 2), np.nan)
-    pos[p.id] = np.column_stack([p.x, p.y])
-    across = sliding[c.i] != sliding[c.j]
-    mid = 0.5 * (pos[c.i[across]] + pos[c.j[across]])
-    mid = mid[mid[:, 0] > plate_right_edge]
-    if len(mid) < min_points:
+    moved = np.linalg.norm(d[p.id], axis=1)
+    sliding = np.zeros(d.shape[0], dtype=bool)
+    sliding[p.id] = np.nan_to_num(moved, nan=0.0) > min_displacement
+    ex, ey = scenario.probe_e_xy
+    crest = np.hypot(p.x - ex, p.y - ey) <= scenario.probe_e.radius
+    if not crest.any():
         return None
-    angle, centre = fit_line_angle(mid)
-    return SlipSurface(angle_deg=angle, points=mid, centre=centre, sliding=sliding)
+    crest_drop = float(-np.nanmean(d[p.id[crest], 1]))
+    if not crest_drop > min_crest_drop:
+        return None
+    edge_x = scenario.plate.x + scenario.plate.width / 2
+    grain = scenario.pile.particle_diameter
+    on_face = (p.x > max(scenario.pile.crest_x, edge_x)) & surface_grains(p.x, p.y, grain)
+    candidates = np.flatnonzero(on_face & sliding[p.id])
+    if candidates.size == 0:
+        return None
+    k = candidates[np.argmin(p.y[candidates])]
+    edge = np.array([edge_x, scenario.pile_top_y])
+    toe = np.array([p.x[k], p.y[k]])
+    angle = math.degrees(math.atan2(edge[1] - toe[1], toe[0] - edge[0]))
+    return SlipSurface(angle_deg=angle, edge=edge, toe=toe, crest_drop=crest_drop, sliding=sliding)

@@ -119,7 +119,7 @@ def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Seque
     speed : pace at this many times simulated time; None = as fast as possible
     snapshot_times : times (s) at which to keep a frame (velocity-field figures)
     slip_min_displacement : m; a grain moved more than this belongs to the sliding mass;
-        default half a grain diameter
+        default one grain diameter
 
     Returns
     -------
@@ -160,30 +160,17 @@ def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Seque
     if first is not None and last is not None:
         d = scenario.pile.particle_diameter
         slip = find_slip(scenario, first, last,
-                         min_displacement=slip_min_displacement if slip_min_displacement is not None else d / 2)
+                         min_displacement=slip_min_displacement if slip_min_displacement is not None else d)
     return ReplayResult(path=path, scenario=scenario, summary=summary, metrics=metrics_table(collector.rows),
                         probe=probe, plate=plate, breaks=breaks, first_frame=first, last_frame=last,
                         snapshots=snapshots, slip=slip)
 
 
 def find_slip(scenario: Scenario, first: Frame, last: Frame, *, min_displacement: float) -> SlipSurface | None:
-    """The slip surface of a run, or None when the slope did not slip.
+    """The run's slip surface (:func:`replay.response.slip_surface`), or None.
 
-    A slip needs a sliding mass that reaches the slope face: some grain that started within
-    two grain diameters of the designed face (right of the crest) moved more than
-    ``min_displacement``. Grains only squeezed under the plate (position D in the paper) do
-    not count as a slip.
+    A grain slid when it moved more than ``min_displacement``; the slope slipped when the
+    crest soil came down by more than one grain diameter.
     """
-    import numpy as np
-
-    s = slip_surface(first, last, plate_right_edge=scenario.plate.x + scenario.plate.width / 2,
-                     min_displacement=min_displacement)
-    if s is None:
-        return None
-    p = first.particles
-    d = scenario.pile.particle_diameter
-    surface = np.array([scenario.surface_y(x) for x in p.x])
-    on_face = (p.x > scenario.pile.crest_x) & (surface - p.y < 2 * d)
-    if not s.sliding[p.id[on_face]].any():
-        return None
-    return s
+    return slip_surface(first, last, scenario, min_displacement=min_displacement,
+                        min_crest_drop=scenario.pile.particle_diameter)

@@ -26,31 +26,49 @@ def _hex_pile(d=0.003, nx=40, ny=25):
     return np.array(pts)
 
 
-@pytest.mark.parametrize("angle", [31.0, 40.0, 63.0])
-def test_slip_surface_recovers_the_angle_of_a_sliding_wedge(angle):
-    d = 0.003
-    pos = _hex_pile(d)
-    # A wedge above a line through (x0, 0) at `angle` slides down along it by 2 grain diameters.
-    x0 = 0.03
-    u = np.array([math.cos(math.radians(angle)), math.sin(math.radians(angle))])
-    above = (pos[:, 1] - (pos[:, 0] - x0) * math.tan(math.radians(angle))) > 0
-    first = _lattice_frame(pos, d)
+def _moved_frame(first: Frame, moved: np.ndarray) -> Frame:
+    p = first.particles
+    return Frame(index=1, t=1.0, contacts=first.contacts, particles=Particles.from_arrays(
+        id=p.id, x=moved[:, 0], y=moved[:, 1], vx=p.vx, vy=p.vy, omega=p.omega, radius=p.radius))
+
+
+@pytest.mark.parametrize("position, angle", [("A", 50.0), ("B", 40.0), ("C", 31.0)])
+def test_slip_surface_recovers_the_angle_of_a_sliding_wedge(position, angle):
+    from monitor.synthetic import hex_pile_positions
+    from sim.scenario import load_scenario
+
+    s = load_scenario("paper").with_overrides(plate_position=position)
+    pos, spacing = hex_pile_positions(s, 1400)
+    first = _lattice_frame(pos, spacing)
+    # The wedge above a plane from the plate's slope-side edge on the top, at `angle`, slides
+    # down along it by two grain diameters. (A plane steeper than the 55 deg face would not
+    # come out on the face, so A is tried at 50 deg, not the paper's 63.)
+    edge_x = s.plate.x + s.plate.width / 2
+    t = math.tan(math.radians(angle))
+    above = pos[:, 1] > s.pile_top_y - (pos[:, 0] - edge_x) * t
+    u = np.array([math.cos(math.radians(angle)), -math.sin(math.radians(angle))])
     moved = pos.copy()
-    moved[above] -= 2 * d * u  # along the line, down-slope
-    last = Frame(index=1, t=1.0, particles=Particles.from_arrays(
-        id=first.particles.id, x=moved[:, 0], y=moved[:, 1], vx=first.particles.vx,
-        vy=first.particles.vy, omega=first.particles.omega, radius=first.particles.radius),
-        contacts=first.contacts)
-    s = slip_surface(first, last, plate_right_edge=-1.0, min_displacement=d / 2)
-    assert s is not None
-    assert s.angle_deg == pytest.approx(angle, abs=3.0)
-    assert s.sliding.sum() == above.sum()
+    moved[above] += 2 * 0.003 * u
+    slip = slip_surface(first, _moved_frame(first, moved), s, min_displacement=0.003, min_crest_drop=0.001)
+    assert slip is not None
+    assert slip.angle_deg == pytest.approx(angle, abs=3.0)
+    ex, ey = s.probe_e_xy
+    crest = np.hypot(pos[:, 0] - ex, pos[:, 1] - ey) <= s.probe_e.radius
+    assert slip.crest_drop == pytest.approx(2 * 0.003 * math.sin(math.radians(angle)) * above[crest].mean())
+    assert slip.sliding.sum() == above.sum()
 
 
-def test_no_slip_when_nothing_moves():
-    pos = _hex_pile()
-    f = _lattice_frame(pos, 0.003)
-    assert slip_surface(f, f, plate_right_edge=-1.0, min_displacement=0.0015) is None
+def test_no_slip_when_nothing_moves_or_the_crest_heaves():
+    from monitor.synthetic import hex_pile_positions
+    from sim.scenario import load_scenario
+
+    s = load_scenario("paper").with_overrides(plate_position="D")
+    pos, spacing = hex_pile_positions(s, 1400)
+    f = _lattice_frame(pos, spacing)
+    assert slip_surface(f, f, s, min_displacement=0.003, min_crest_drop=0.003) is None
+    heaved = pos.copy()
+    heaved[pos[:, 0] > s.plate.x] += np.array([0.004, 0.002])  # pushed towards the slope and up
+    assert slip_surface(f, _moved_frame(f, heaved), s, min_displacement=0.003, min_crest_drop=0.003) is None
 
 
 def test_displacement_matches_ids_not_order():
