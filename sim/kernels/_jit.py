@@ -16,3 +16,6 @@ JIT_FLAGS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 jit = numba.njit(**JIT_FLAGS)
 #: kernel with ``numba.prange`` loops spread over the threads
 jit_parallel = numba.njit(parallel=True, **JIT_FLAGS)
+#: small device function inlined into its callers at numba IR level (the per-pair and
+#: per-grain bodies: called with many arrays, a real call would cost more than the body)
+jit_inline = numba.njit(inline="always", **JIT_FLAGS)

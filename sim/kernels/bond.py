@@ -27,20 +27,20 @@ from __future__ import annotations
 
 import math
 
-from ._jit import jit
+from ._jit import jit_inline
 
 INTACT = 0
 BROKEN_TENSION = 1
 BROKEN_SHEAR = 2
 
 
-@jit
+@jit_inline
 def bond_update(fn, ft, mb, vn, vt, dw, kn_a, kt_a, kn_i, dt):
     """Incremental elastic update; returns the new ``(fn, ft, mb)``."""
     return fn - kn_a * vn * dt, ft - kt_a * vt * dt, mb - kn_i * dw * dt
 
 
-@jit
+@jit_inline
 def bond_failure(fn, ft, mb, area, inertia, radius, sigma_c, tau_c):
     """0 if the bond holds, else 1 (tension) or 2 (shear); see the module docstring."""
     sigma = -fn / area + abs(mb) * radius / inertia
@@ -54,7 +54,7 @@ def bond_failure(fn, ft, mb, area, inertia, radius, sigma_c, tau_c):
     return BROKEN_SHEAR
 
 
-@jit
+@jit_inline
 def bond_damping(vn, vt, dw, m_star, i_star, kn_a, kt_a, kn_i, zeta):
     """Viscous bond damping ``(dfn, dft, dmb)`` for critical-damping ratio ``zeta``."""
     if zeta == 0.0:

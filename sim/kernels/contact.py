@@ -24,10 +24,10 @@ from __future__ import annotations
 
 import math
 
-from ._jit import jit
+from ._jit import jit_inline
 
 
-@jit
+@jit_inline
 def hertz_mindlin(delta, vn, vt, xi, r_star, m_star, e_star, g_star, damp, mu, dt):
     """One Hertz-Mindlin contact; returns ``(fn, ft, xi_new)`` (N, N, m); ``fn`` may be < 0.
 
@@ -46,7 +46,7 @@ def hertz_mindlin(delta, vn, vt, xi, r_star, m_star, e_star, g_star, damp, mu, d
     return fn, ft, xi
 
 
-@jit
+@jit_inline
 def wall_contact(x, y, vx, vy, w, r, m, qx, qy, wvx, wvy, xi, e_star, g_star, damp, mu, dt):
     """A grain against a rigid flat body (wall or plate) whose nearest point to the grain
     centre is ``(qx, qy)`` and which moves at ``(wvx, wvy)`` m/s.

@@ -33,7 +33,7 @@ import math
 import numba
 
 from . import params as P
-from ._jit import jit, jit_parallel
+from ._jit import jit, jit_inline, jit_parallel
 from .bond import INTACT, bond_damping, bond_failure, bond_update
 from .contact import hertz_mindlin, wall_contact
 
@@ -56,7 +56,7 @@ def plate_bottom(prm, t):
     return prm[P.PLATE_Y0] - prm[P.PLATE_SPEED] * s, -prm[P.PLATE_SPEED]
 
 
-@jit
+@jit_inline
 def _pair_force(p, pos, vel, omega, radius, mass, pair_i, pair_j, pair_hist, pair_out, prm):
     i = pair_i[p]
     j = pair_j[p]
@@ -101,7 +101,7 @@ def _pair_force(p, pos, vel, omega, radius, mass, pair_i, pair_j, pair_hist, pai
     pair_out[p, 3] = -arm_j * ft
 
 
-@jit
+@jit_inline
 def _bond_force(b, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_status, bond_state,
                 bond_rep, bond_out, bond_break, prm):
     if bond_status[b] != INTACT:
@@ -179,7 +179,7 @@ def pair_bond_pass(t, pos, vel, omega, radius, mass, inertia, pair_i, pair_j, pa
                         bond_state, bond_rep, bond_out, bond_break, prm)
 
 
-@jit
+@jit_inline
 def _gather_one(k, t, pos, vel, omega, radius, mass, pair_hist, pair_out, gptr, gcodes, bond_out,
                 bond_status, bptr, bcodes, wall_xi, force, torque, plate_f, prm):
     """Total force and torque on grain k; returns the rolling-resistance torque, N m."""
