@@ -35,9 +35,9 @@ def _cli_errors(*errors: type[BaseException]):
 @click.option("--plate", "position", default="B", show_default=True, metavar="A|B|C|D|X_MM",
               help="Plate position.")
 @click.option("--seed", type=int, default=None, help="Packing seed (default: the scenario's).")
-@click.option("--every", type=click.IntRange(min=1), default=20, show_default=True,
-              help="Print zone II metrics every N frames.")
-def demo(folder: Path, scenario: str, position: str, seed: int | None, every: int) -> None:
+@click.option("--every", type=click.IntRange(min=1), default=None,
+              help="Print zone II metrics every N frames (default: about 25 lines a run).")
+def demo(folder: Path, scenario: str, position: str, seed: int | None, every: int | None) -> None:
     """Run the built-in demo: simulate a slope, monitor it live in a second process, alarm.
 
     The simulator runs as a child process writing a frame log; this process follows the log

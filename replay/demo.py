@@ -46,7 +46,7 @@ def sim_command(scenario: str, position: str, seed: int | None, out: Path,
 
 
 def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick", position: str = "B",
-             seed: int | None = None, every: int = 20, cache_dir: Path | None = None,
+             seed: int | None = None, every: int | None = None, cache_dir: Path | None = None,
              echo: Callable[[str], None] = print, stream=None) -> DemoResult:
     """Run the demo (see the module docstring) and return where its outputs are.
 
@@ -54,7 +54,7 @@ def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick",
     ----------
     folder : output folder (created); holds ``run.mcap``, ``metrics.parquet``, ``demo.png/.svg``
     scenario, position, seed : the run (built-in ``quick`` at plate position B by default)
-    every : print the zone II metrics every this many frames
+    every : print the zone II metrics every this many frames (default: about 25 lines a run)
     """
     from sim.packing import load_or_build_pile
     from sim.scenario import load_scenario
@@ -66,6 +66,8 @@ def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick",
         stale.unlink(missing_ok=True)
 
     s = load_scenario(scenario).with_overrides(seed=seed, plate_position=position)
+    if every is None:
+        every = max(1, round(s.run.duration / s.run.frame_interval / 25))
     echo(f"slopewatch demo: scenario {s.name!r}, plate at {position} (x = {s.plate.x * 1e3:.1f} mm), "
          f"seed {s.seed}, {s.run.duration:.2f} s of loading at {s.plate.speed * 1e3:.1f} mm/s")
     echo("packing the settled, bonded pile (cached after the first run) ...")
