@@ -1,0 +1,27 @@
+"""Validation on real runs: the quick scenario in the default suite, the paper one marked slow."""
+
+import pytest
+
+from replay.validate import REST, validate, write_report
+
+
+def test_quick_validation_alarms_near_the_crest_and_stays_quiet_at_rest(tmp_path, pile_cache, quick_pile):
+    v = validate("quick", positions=["A"], seeds=[1], runs_dir=tmp_path / "runs", cache_dir=pile_cache)
+    rows = {r["position"]: r for r in v.rows}
+    assert rows["A"]["error"] is None and rows["A"]["alarm_time_s"] is not None
+    assert rows[REST]["alarm_time_s"] is None
+    names = {c.name for c in v.checks}
+    assert "pile at rest does not alarm" in names and "A alarms near its E peak" in names
+    files = write_report(v, tmp_path / "report")
+    assert (tmp_path / "report" / "validation.md").exists() and len(files) > 10
+
+
+@pytest.mark.slow
+def test_paper_validation_three_seeds(tmp_path_factory):
+    """The full paper validation: A-D and a rest run for three packing seeds (long: see
+    docs/validation.md for its cost). Records the table; asserts only that every run finished,
+    since whether the paper's claims hold is the result being measured, not a precondition."""
+    out = tmp_path_factory.mktemp("paper-validation")
+    v = validate("paper", seeds=[1, 2, 3], workers=2, runs_dir=out / "runs")
+    write_report(v, out / "report")
+    assert all(r["error"] is None for r in v.rows), [r["error"] for r in v.rows if r["error"]]
