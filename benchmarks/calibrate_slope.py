@@ -124,6 +124,7 @@ def analyse(log_path: Path, scenario, slip_mm: float) -> dict:
         "bonds_broken": len(breaks),
         "bonds_broken_tension": sum(b.mode == "tension" for b in breaks),
         "sliding_grains_slope_side": int(((d > slip_mm * 1e-3) & right).sum()),
+        "runout_grains_5mm": int(((d > 5e-3) & right).sum()),
         "max_displacement_slope_side_mm": float(d[right].max()) * 1e3 if right.any() else 0.0,
         "slip_angle_deg": None if surface is None else float(surface.angle_deg),
         "slip_base_angle_deg": base_angle,
@@ -171,21 +172,22 @@ def main() -> None:
     ap.add_argument("--slip-mm", type=float, default=1.0, help="displacement that counts as sliding, mm")
     ap.add_argument("--out-dir", type=Path, default=Path("/tmp/slopewatch-calibration"))
     ap.add_argument("--cache-dir", type=Path, default=None)
+    ap.add_argument("--pile", type=Path, default=None, help="a packed pile .npz to use (else the cache)")
     ap.add_argument("--png", action="store_true")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--analyse-only", action="store_true", help="re-analyse existing logs")
     args = ap.parse_args()
 
-    from sim.packing import load_or_build_pile
+    from sim.packing import PackedPile, load_or_build_pile
     from sim.run import run_scenario
     from sim.scenario import load_scenario
 
     base = apply_settings(load_scenario(args.scenario).with_overrides(
         seed=args.seed, duration=args.duration, frame_interval=args.frame_interval), args.set)
     wall = time.perf_counter()
-    pile = load_or_build_pile(base, args.cache_dir)
-    print(json.dumps({"pile": {k: pile.facts[k] for k in ("particles", "fixed", "bonds_intact", "max_speed_m_s",
-                                                          "cached", "wall_s")},
+    pile = PackedPile.load(args.pile) if args.pile else load_or_build_pile(base, args.cache_dir)
+    print(json.dumps({"pile": {k: pile.facts.get(k) for k in ("particles", "fixed", "bonds_intact", "max_speed_m_s",
+                                                              "cached", "wall_s")},
                       "pack_wall_s": time.perf_counter() - wall}), flush=True)
     args.out_dir.mkdir(parents=True, exist_ok=True)
     tag = "_".join(s.replace("=", "").replace(".", "") for s in args.set) or "base"
