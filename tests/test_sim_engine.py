@@ -454,3 +454,20 @@ def test_bonded_pile_settles_to_rest(base):
     assert eng.kinetic_energy() <= ke1
     assert np.abs(np.hypot(p2.vx, p2.vy)).max() < 1e-3
     assert np.abs(p2.x - p1.x).max() < 1e-6  # no drift
+
+
+def test_contacts_follow_the_frame_contract(base):
+    # three grains in a row: 0-1 overlapping and bonded, 1-2 bonded across a gap, 0-2 apart
+    s = scenario(base, gravity=0.0)
+    gap = 5e-5
+    pos = np.array([[0.0, 0.0], [2 * R - 1e-6, 0.0], [4 * R - 1e-6 + gap, 0.0]])
+    eng = Engine(s, pos, np.full(3, R), velocities=np.array([[0.0, 0.0], [0.0, 0.0], [1e-3, 0.0]]))
+    assert eng.form_bonds(2 * gap) == 2
+    eng.advance(50)
+    c = eng.contacts()
+    assert c.i.tolist() == [0, 1] and c.j.tolist() == [1, 2]
+    assert c.bonded.tolist() == [1, 1]
+    assert np.array_equal(c.fn, c.fn_contact + c.fn_bond)
+    assert c.fn_contact[0] > 0 and c.fn_contact[1] == 0.0  # 1-2 do not touch
+    assert c.fn_bond[1] < 0  # grain 2 pulls away: the bond is in tension
+    assert np.all(c.ft >= 0)

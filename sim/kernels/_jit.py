@@ -8,7 +8,17 @@ parallel loops write race-free outputs and every sum runs in a fixed order);
 
 from __future__ import annotations
 
+import os
+
 import numba
+
+# Threading layer: numba's own "workqueue" unless the user chose one (NUMBA_THREADING_LAYER).
+# OpenMP's threads spin-wait between the two parallel loops of every step; on a machine whose
+# cores are shared that collapsed the 2-thread speed to a quarter of the 1-thread speed
+# (bench_sim, load average 6 on 2 cores: omp 1.5e6 vs workqueue 6.3e6 particle-steps/s).
+# It must be set before the first parallel loop runs.
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
 
 JIT_FLAGS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
