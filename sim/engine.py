@@ -19,9 +19,9 @@ Choices the paper leaves open (documented here once):
 * the automatic time step is ``run.dt_safety`` times the smallest of the Rayleigh time step
   ``pi r sqrt(rho / G) / (0.1631 nu + 0.8766)`` and the bond spring periods
   ``sqrt(m / (k_n A))``, ``sqrt(m / (k_t A))``, ``sqrt(I_p / (k_n I))``,
-  ``sqrt(I_p / (k_t A r^2))`` (I_p the grain's moment of inertia; bond terms only once bonds
-  exist... and always included when bond stiffness > 0, so a pile keeps one dt before and
-  after bonding);
+  ``sqrt(I_p / (k_t A r^2))`` (I_p the grain's moment of inertia). The bond terms count
+  whenever the scenario's bond stiffness is > 0, bonds formed or not, so a pile keeps one
+  time step before and after bonding;
 * a run has blown up (:class:`BlowUpError`) when a value is not finite, a grain is more than
   two diameters beyond a wall or the floor or ten box heights above the floor, or a grain moves
   more than a tenth of the smallest radius in one step (the contacts are then unresolved: this

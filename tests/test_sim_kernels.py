@@ -244,3 +244,19 @@ def test_many_steps_match_naive_integration(scenario):
     assert np.allclose(np.column_stack([p.x, p.y]), x, rtol=0, atol=1e-15)
     assert np.allclose(np.column_stack([p.vx, p.vy]), v, rtol=1e-9, atol=1e-12)
     assert math.isfinite(eng.kinetic_energy())
+
+
+def test_kernels_run_as_plain_python_with_jit_disabled():
+    # the kernels are plain Python under NUMBA_DISABLE_JIT=1 (debuggable, coverage-able):
+    # one naive comparison in a child process proves they give the same forces there
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", __file__,
+         "-k", "test_step_forces_match_naive_numpy and True-0"],
+        env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "1 passed" in proc.stdout
