@@ -32,12 +32,12 @@ def _cli_errors(*errors: type[BaseException]):
               show_default=True, help="Folder for the log, the metrics table and the figure.")
 @click.option("--scenario", default="quick", show_default=True, metavar="quick|paper|FILE",
               help="Scenario to run (the reduced `quick` pile keeps the demo to about a minute).")
-@click.option("--plate", "position", default="B", show_default=True, metavar="A|B|C|D|X_MM",
-              help="Plate position.")
+@click.option("--plate", "position", default=None, metavar="A|B|C|D|X_MM",
+              help="Plate position (default: the scenario's; A for quick, where B only squeezes the crest).")
 @click.option("--seed", type=int, default=None, help="Packing seed (default: the scenario's).")
 @click.option("--every", type=click.IntRange(min=1), default=None,
               help="Print zone II metrics every N frames (default: about 25 lines a run).")
-def demo(folder: Path, scenario: str, position: str, seed: int | None, every: int | None) -> None:
+def demo(folder: Path, scenario: str, position: str | None, seed: int | None, every: int | None) -> None:
     """Run the built-in demo: simulate a slope, monitor it live in a second process, alarm.
 
     The simulator runs as a child process writing a frame log; this process follows the log

@@ -45,7 +45,7 @@ def sim_command(scenario: str, position: str, seed: int | None, out: Path,
     return cmd + list(extra)
 
 
-def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick", position: str = "B",
+def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick", position: str | None = None,
              seed: int | None = None, every: int | None = None, cache_dir: Path | None = None,
              echo: Callable[[str], None] = print, stream=None) -> DemoResult:
     """Run the demo (see the module docstring) and return where its outputs are.
@@ -53,7 +53,9 @@ def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick",
     Parameters
     ----------
     folder : output folder (created); holds ``run.mcap``, ``metrics.parquet``, ``demo.png/.svg``
-    scenario, position, seed : the run (built-in ``quick`` at plate position B by default)
+    scenario, position, seed : the run; by default the built-in ``quick`` scenario at its own
+        plate position, A: in that reduced pile a plate at B only squeezes the crest
+        (docs/calibration.md), so the paper's showcase B would show no slip
     every : print the zone II metrics every this many frames (default: about 25 lines a run)
     """
     from sim.packing import load_or_build_pile
@@ -66,6 +68,7 @@ def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick",
         stale.unlink(missing_ok=True)
 
     s = load_scenario(scenario).with_overrides(seed=seed, plate_position=position)
+    position = s.plate.position or f"{s.plate.x * 1e3:g}"
     if every is None:
         every = max(1, round(s.run.duration / s.run.frame_interval / 25))
     echo(f"slopewatch demo: scenario {s.name!r}, plate at {position} (x = {s.plate.x * 1e3:.1f} mm), "
