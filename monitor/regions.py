@@ -43,13 +43,12 @@ Examples
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from sim.scenario import Scenario
+from sim.scenario import Scenario, read_toml
 
 MEMBERSHIPS = ("initial", "current")
 
@@ -174,14 +173,7 @@ def load_regions(path: str | Path) -> RegionLayout:
         One line naming the file and the bad entry.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise RegionError(f"{path}: no such region file") from None
-    except OSError as exc:
-        raise RegionError(f"{path}: cannot read ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise RegionError(f"{path}: invalid TOML ({exc})") from None
+    data = read_toml(path, RegionError, "region file")
     unknown = set(data) - {"region", "alarm_region"}
     if unknown:
         raise RegionError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}")

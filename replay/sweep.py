@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from sim.scenario import ScenarioError, scenario_from_toml, scenario_toml
+from sim.scenario import ScenarioError, read_toml, scenario_from_toml, scenario_toml
 
 #: Summary columns of a sweep row, after the parameters.
 RESULT_COLUMNS = ("run_key", "alarm_time_s", "alarm_detected_time_s", "e_peak_time_s", "e_peak_vy_m_s",
@@ -71,15 +71,8 @@ class SweepSpec:
 
 def load_sweep(path: str | Path) -> SweepSpec:
     """Read and check a sweep spec; every combination is built once here to fail early."""
-    import tomllib
-
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise SweepError(f"{path}: no such sweep spec") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{path}: invalid TOML ({exc})") from None
+    data = read_toml(path, SweepError, "sweep spec")
     unknown = set(data) - {"scenario", "parameters"}
     if unknown:
         raise SweepError(f"{path}: unknown key(s) {', '.join(sorted(unknown))} (use scenario and [parameters])")

@@ -472,6 +472,20 @@ def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenar
     return scenario
 
 
+def read_toml(path: str | Path, error: type[Exception] = ScenarioError, what: str = "file") -> dict[str, Any]:
+    """Parse a TOML file; a missing, unreadable or malformed file raises ``error`` with one
+    line naming the file (``what`` says what kind of file it should have been)."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what}") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: invalid TOML ({exc})") from None
+
+
 def scenario_toml(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
     """The parsed TOML of a built-in scenario or a file, and a name for it in messages.
 
@@ -480,20 +494,12 @@ def scenario_toml(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
     if str(name_or_path) in BUILTIN_SCENARIOS:
         text = resources.files("sim").joinpath("scenarios", f"{name_or_path}.toml").read_text()
         source = f"built-in scenario {name_or_path!r}"
-    else:
-        path = Path(name_or_path)
-        source = str(path)
         try:
-            text = path.read_text()
-        except FileNotFoundError:
-            raise ScenarioError(
-                f"{path}: no such scenario file (built-ins: {', '.join(BUILTIN_SCENARIOS)})") from None
-        except OSError as exc:
-            raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
-    try:
-        return tomllib.loads(text), source
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: invalid TOML ({exc})") from None
+            return tomllib.loads(text), source
+        except tomllib.TOMLDecodeError as exc:  # pragma: no cover - the built-ins are tested
+            raise ScenarioError(f"{source}: invalid TOML ({exc})") from None
+    what = f"scenario file (built-ins: {', '.join(BUILTIN_SCENARIOS)})"
+    return read_toml(name_or_path, ScenarioError, what), str(Path(name_or_path))
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
