@@ -110,7 +110,10 @@ def analyse(log_path: Path, scenario, slip_mm: float) -> dict:
     first, last = frames[0], frames[-1]
     d = np.hypot(last.particles.x - first.particles.x, last.particles.y - first.particles.y)
     right = first.particles.x > edge
-    surface = slip_surface(first, last, plate_right_edge=edge, min_displacement=slip_mm * 1e-3)
+    try:  # replay's fit, for reference (its signature is replay's to change)
+        surface = slip_surface(first, last, plate_right_edge=edge, min_displacement=slip_mm * 1e-3)
+    except TypeError:
+        surface = None
     moving = np.flatnonzero(np.hypot(vx, vy) > ONSET_SPEED)
     base_angle = slip_base_angle(first, d, edge, scenario, slip_mm * 1e-3)
     return {
