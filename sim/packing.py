@@ -245,7 +245,7 @@ def pile_key(scenario: Scenario, stage: str = "pile") -> str:
     --------
     >>> from sim.scenario import load_scenario
     >>> s = load_scenario("quick")
-    >>> pile_key(s) == pile_key(s.with_overrides(plate_position="D", strength_reduction=1.2))
+    >>> pile_key(s) == pile_key(s.with_overrides(plate_position="C", strength_reduction=1.2))
     True
     >>> pile_key(s) == pile_key(s.with_overrides(seed=s.seed + 1))
     False

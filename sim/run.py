@@ -142,8 +142,11 @@ def aligned_dt(dt: float, frame_interval: float) -> tuple[float, int]:
 
     Examples
     --------
-    >>> aligned_dt(2.1e-6, 1e-3)
-    (2e-06, 500)
+    >>> aligned_dt(2.5e-6, 1e-3)
+    (2.5e-06, 400)
+    >>> dt, n = aligned_dt(2.1e-6, 1e-3)   # 1 ms / 2.1 us = 476.2 steps -> 477
+    >>> n, round(dt * 1e6, 4)
+    (477, 2.0964)
     """
     n = max(1, math.ceil(frame_interval / dt * (1 - 1e-12)))
     return frame_interval / n, n

@@ -69,9 +69,11 @@ def test_srm_on_quick_runs_consistent_bisection(tmp_path, pile_cache, quick_pile
                  runs_dir=tmp_path, cache_dir=pile_cache)
     j = result.to_json()
     b = result.positions["A"]
-    assert b.done and j["positions"]["A"]["runs"] == len(b.history) >= 2
+    assert b.done and j["positions"]["A"]["runs"] == len(b.history) >= 1
     for r in j["runs"]:
         assert r["failed"] == (r["final_e_speed_m_s"] > 1e-3)
-    if j["fs"] is not None:
+    if b.history[0] == (1.0, True):  # still moving at k = 1 when the short run ends: F_s < k_min
+        assert j["fs"] is None and len(b.history) == 1
+    else:
         assert 1.0 <= j["fs"] <= 4.0
     json.dumps(j)
