@@ -47,6 +47,23 @@ def e_peak(samples: Sequence[ProbeSample]) -> ProbePeak | None:
     return ProbePeak(t=float(t[k]), vy=float(vy[k]))
 
 
+def break_burst_time(breaks: Sequence[BondBreak], window: float = 0.005) -> float | None:
+    """Start of the ``window``-long interval (s) holding the most bond breaks; None if none.
+
+    Examples
+    --------
+    >>> bb = [BondBreak(t=t, i=0, j=1, mode="shear", x=0.0, y=0.0) for t in (0.01, 0.2, 0.201, 0.203)]
+    >>> break_burst_time(bb)
+    0.2
+    """
+    times = np.sort(np.array([b.t for b in breaks], dtype=float))
+    if times.size == 0:
+        return None
+    # for each break, how many breaks fall in [t, t + window): the burst starts at the best t
+    counts = np.searchsorted(times, times + window, side="left") - np.arange(times.size)
+    return float(times[int(np.argmax(counts))])
+
+
 def bond_break_counts(breaks: Iterable[BondBreak], t_edges: np.ndarray) -> dict[str, np.ndarray]:
     """Histogram of bond breaks by mode over the time bins ``t_edges`` (s)."""
     out = {}

@@ -26,16 +26,16 @@ def default_runs_dir() -> Path:
 
 
 def simulator_fingerprint() -> str:
-    """Hash of every simulator source file that can change a log (all of ``sim/`` but CLIs)."""
+    """Hash of the code that makes a log: the physics (:func:`sim.packing.source_fingerprint`)
+    plus the run loop, the frame contract and the log format."""
     import sim
+    from sim.packing import code_text, source_fingerprint
 
     root = Path(sim.__file__).parent
-    h = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        rel = path.relative_to(root).as_posix()
-        if not rel.startswith("cli"):
-            h.update(rel.encode())
-            h.update(path.read_bytes())
+    h = hashlib.sha256(source_fingerprint().encode())
+    for name in ("run.py", "frame.py", "log.py", "__init__.py"):
+        h.update(name.encode())
+        h.update(code_text(root / name))
     return h.hexdigest()[:12]
 
 
@@ -85,11 +85,6 @@ def simulate_to(scenario_dict: dict, log: str, cache_dir: str | None = None) -> 
     A task for any executor: plain arguments, nothing returned but a string. A failed run is
     recorded by its error and does not stop the others.
     """
-    threads = os.environ.get("NUMBA_NUM_THREADS")
-    if threads:
-        import numba
-
-        numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
     from sim.run import run_scenario
 
     scenario = Scenario.from_dict(scenario_dict)

@@ -19,7 +19,7 @@ from sim.frame import BondBreak, Frame, PlateSample, ProbeSample
 from sim.log import open_log
 from sim.scenario import Scenario
 
-from .response import SlipSurface, slip_surface
+from .response import SlipSurface, break_burst_time, slip_surface
 
 
 @dataclass
@@ -53,6 +53,7 @@ class ReplayResult:
     def to_json(self) -> dict[str, Any]:
         """The ``slopewatch replay --json`` summary (SI units)."""
         s = self.summary
+        burst = break_burst_time(self.breaks)
         return {
             "log": str(self.path),
             "frames": s.frames,
@@ -65,6 +66,9 @@ class ReplayResult:
             "lead_time_s": self.lead_time_s,
             "slip_angle_deg": None if self.slip is None else self.slip.angle_deg,
             "bonds_broken": s.bonds_broken,
+            "first_break_time_s": min((b.t for b in self.breaks), default=None),
+            "break_burst_time_s": burst,
+            "alarm_minus_burst_s": (None if s.alarm_time_s is None or burst is None else s.alarm_time_s - burst),
             "status": s.status,
             "edge_rule": s.edge_rule,
             "plate_x_mm": self.scenario.plate.x * 1e3,

@@ -97,7 +97,7 @@ def score(result: ReplayResult | None, outcome: RunOutcome) -> dict[str, Any]:
         j = result.to_json()
         for key in ("alarm_time_s", "alarm_detected_time_s", "detection_delay_s", "e_peak_time_s",
                     "e_peak_vy_m_s", "alarm_minus_peak_s", "lead_time_s", "slip_angle_deg", "bonds_broken",
-                    "frames", "status"):
+                    "first_break_time_s", "break_burst_time_s", "alarm_minus_burst_s", "frames", "status"):
             row[key] = j[key]
     row["paper_slip_angle_deg"] = paper.get("slip_angle_deg")
     row["paper_alarm_time_s"] = paper.get("alarm_time_s")
@@ -202,7 +202,8 @@ def validate(scenario: str | Scenario = "paper", *, positions: Sequence[str] = (
 
 
 TABLE_COLUMNS = ("position", "x_mm", "seed", "alarm_time_s", "e_peak_time_s", "alarm_minus_peak_s",
-                 "lead_time_s", "detection_delay_s", "slip_angle_deg", "bonds_broken",
+                 "lead_time_s", "detection_delay_s", "break_burst_time_s", "alarm_minus_burst_s",
+                 "slip_angle_deg", "bonds_broken",
                  "paper_alarm_time_s", "paper_slip_angle_deg", "slip_angle_minus_paper_deg", "error")
 
 
@@ -218,10 +219,28 @@ def table_markdown(v: Validation) -> str:
     lines = ["| " + " | ".join(TABLE_COLUMNS) + " |", "|" + "---|" * len(TABLE_COLUMNS)]
     for r in v.rows:
         lines.append("| " + " | ".join(cell(r.get(c)) for c in TABLE_COLUMNS) + " |")
+    lines += ["", "Over seeds (median and range):", "",
+              "| position | runs | alarms | slips | alarm - E peak (s) | lead time (s) | alarm - break burst (s) | slip angle (deg) | paper slip angle (deg) |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for pos in dict.fromkeys(r["position"] for r in v.rows):
+        rs = [r for r in v.rows if r["position"] == pos]
+        lines.append(f"| {pos} | {len(rs)} | {sum(r.get('alarm_time_s') is not None for r in rs)} | "
+                     f"{sum(r.get('slip_angle_deg') is not None for r in rs)} | "
+                     f"{_spread(rs, 'alarm_minus_peak_s')} | {_spread(rs, 'lead_time_s')} | "
+                     f"{_spread(rs, 'alarm_minus_burst_s')} | {_spread(rs, 'slip_angle_deg', '.1f')} | "
+                     f"{cell(PAPER.get(pos, {}).get('slip_angle_deg'))} |")
     lines += ["", f"Checks (tolerance {v.tolerance:g} s): {'all passed' if v.passed else 'FAILED'}", ""]
     for c in v.checks:
         lines.append(f"- [{'x' if c.passed else ' '}] seed {c.seed}: {c.name} -- {c.detail}")
     return "\n".join(lines) + "\n"
+
+
+def _spread(rows: list[dict[str, Any]], key: str, spec: str = ".3f") -> str:
+    vals = sorted(r[key] for r in rows if r.get(key) is not None)
+    if not vals:
+        return "-"
+    med = vals[len(vals) // 2] if len(vals) % 2 else 0.5 * (vals[len(vals) // 2 - 1] + vals[len(vals) // 2])
+    return f"{med:{spec}} [{vals[0]:{spec}}, {vals[-1]:{spec}}]"
 
 
 def write_report(v: Validation, folder: str | Path) -> list[Path]:

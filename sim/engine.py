@@ -505,7 +505,9 @@ class Engine:
             raise ValueError(f"engine state: missing array(s) {', '.join(missing)}")
         if int(np.asarray(state["version"]).ravel()[0]) != _STATE_VERSION:
             raise ValueError(f"engine state: version {state['version']} is not {_STATE_VERSION}")
-        g = {k: np.asarray(state[k]) for k in cls._STATE_KEYS}
+        # copies: an engine must never share arrays with the dict it was restored from, or two
+        # runs from one cached pile would step each other's state
+        g = {k: np.array(state[k], copy=True) for k in cls._STATE_KEYS}
         e = cls(scenario, g["positions"], g["radii"], fixed=g["fixed"])
         e._vel = np.array(g["velocities"], np.float64)  # fixed grains may have a prescribed motion
         e._omega = np.array(g["omega"], np.float64)

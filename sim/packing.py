@@ -195,8 +195,23 @@ def source_fingerprint() -> str:
     paths = sorted({p for pattern in _PHYSICS_SOURCES for p in root.glob(pattern)})
     for path in paths:
         h.update(path.relative_to(root).as_posix().encode())
-        h.update(path.read_bytes())
+        h.update(code_text(path))
     return h.hexdigest()[:12]
+
+
+def code_text(path: Path) -> bytes:
+    """What a module's code says, without its comments, docstrings and layout (a dump of its
+    syntax tree), so that editing documentation does not invalidate cached piles and runs."""
+    import ast
+
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
+                and body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree).encode()
 
 
 def code_version() -> str:

@@ -181,3 +181,14 @@ def test_load_or_build_uses_the_cache(tmp_path, monkeypatch):
     # a new carving reuses the cached bed
     load_or_build_pile(replace(s, pile=replace(s.pile, bond_gap=s.pile.bond_gap * 2)), tmp_path)
     assert calls == ["bed", "pile", "pile"]
+
+
+def test_code_text_ignores_docstrings_and_comments_but_not_code(tmp_path):
+    from sim.packing import code_text
+
+    a, b, c = tmp_path / "a.py", tmp_path / "b.py", tmp_path / "c.py"
+    a.write_text('"""Module."""\ndef f(x):\n    """Doc."""\n    return x + 1  # one\n')
+    b.write_text('"""Other words."""\n\ndef f(x):\n    # a comment\n    """Changed doc."""\n    return x + 1\n')
+    c.write_text('"""Module."""\ndef f(x):\n    """Doc."""\n    return x + 2\n')
+    assert code_text(a) == code_text(b)
+    assert code_text(a) != code_text(c)
