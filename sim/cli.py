@@ -7,6 +7,7 @@ log on stdout.
 
 from __future__ import annotations
 
+import subprocess
 import sys
 from pathlib import Path
 
@@ -84,9 +85,11 @@ def pack(scenario_name: str, seed: int | None, cache_dir: Path | None, quiet: bo
 @_cache_option
 @click.option("--out", required=True, metavar="LOG|-", help="MCAP log file, or - for stdout.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--monitor", "with_monitor", is_flag=True,
+              help="Also start `slopewatch monitor LOG --follow` in a second process, attached live.")
 def run(scenario_name: str, seed: int | None, plate: str | None, duration: float | None,
         frame_interval: float | None, strength_reduction: float | None, dt: float | None,
-        cache_dir: Path | None, out: str, quiet: bool) -> None:
+        cache_dir: Path | None, out: str, quiet: bool, with_monitor: bool) -> None:
     """Run the plate loading of a scenario and write the frame log (live) to --out."""
     from .engine import BlowUpError
     from .packing import PackingError
@@ -94,6 +97,13 @@ def run(scenario_name: str, seed: int | None, plate: str | None, duration: float
 
     scenario = _load(scenario_name, seed=seed, plate_position=plate, duration=duration,
                      frame_interval=frame_interval, strength_reduction=strength_reduction, dt=dt)
+    monitor = None
+    if with_monitor:
+        if out == "-":
+            raise click.UsageError("--monitor needs --out LOG (pipe to `slopewatch monitor -` instead)")
+        Path(out).unlink(missing_ok=True)  # the monitor must not attach to an older run's log
+        # A separate process, started by command line: the simulator never imports the monitor.
+        monitor = subprocess.Popen([sys.executable, "-m", "replay.cli", "monitor", out, "--follow"])
     bar = None if quiet else _RunBar(scenario)
     try:
         result = run_scenario(scenario, out, progress=bar, cache_dir=cache_dir)
@@ -104,6 +114,8 @@ def run(scenario_name: str, seed: int | None, plate: str | None, duration: float
     finally:
         if bar is not None:
             bar.close()
+        if monitor is not None:
+            monitor.wait()
     click.echo(
         f"{result.frames} frames to {out}: t = {result.t_end:.3f} s, {result.steps} steps of {result.dt:.3g} s, "
         f"{result.particles} particles, bonds broken {result.bonds_broken_tension} tension + "

@@ -60,3 +60,16 @@ def test_bad_options_are_one_line_errors(runner, tmp_path):
     assert result.exit_code == 1 and "no such scenario file" in result.output
     result = runner.invoke(main, ["sim", "run", "--scenario", "quick", "--duration", "-1", "--out", "-"])
     assert result.exit_code == 1 and "run.duration must be > 0" in result.output
+
+
+def test_run_with_monitor_attaches_a_live_monitor_process(tmp_path, pile_cache, quick_pile):
+    import subprocess
+    import sys
+
+    log = tmp_path / "live.mcap"
+    out = subprocess.run([sys.executable, "-m", "replay.cli", "sim", "run", "--scenario", "quick",
+                          "--duration", "0.02", "--cache-dir", str(pile_cache), "--out", str(log),
+                          "--quiet", "--monitor"], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert "summary:" in out.stdout and "status finished" in out.stdout
+    assert log.exists()
