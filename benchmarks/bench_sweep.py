@@ -22,6 +22,7 @@ from pathlib import Path
 def _spec(folder: Path, runs: int, duration: float) -> Path:
     from sim.scenario import load_scenario
 
+    folder.mkdir(parents=True, exist_ok=True)
     s = load_scenario("quick")
     left, right = s.box.x_min + 0.008, s.pile.crest_x - s.plate.width / 2 - 0.001
     xs = [round((left + (right - left) * k / max(1, runs - 1)) * 1e3, 3) for k in range(runs)]
@@ -47,6 +48,9 @@ def main() -> None:
         cache = tmp / "piles"
         load_or_build_pile(load_scenario("quick"), cache)
         spec = load_sweep(_spec(tmp, args.runs, args.duration))
+        # warm-up: load the compiled kernels into this process once, so the serial figure
+        # measures runs, not numba's cache load (pool workers pay theirs inside their times)
+        run_sweep(load_sweep(_spec(tmp / "warm", 1, args.duration)), tmp / "warm", workers=1, cache_dir=cache)
         times: dict[str, float] = {}
         rows = {}
 

@@ -8,17 +8,14 @@ parallel loops write race-free outputs and every sum runs in a fixed order);
 
 from __future__ import annotations
 
-import os
-
 import numba
 
-# Threading layer: numba's own "workqueue" unless the user chose one (NUMBA_THREADING_LAYER).
-# OpenMP's threads spin-wait between the two parallel loops of every step; on a machine whose
-# cores are shared that collapsed the 2-thread speed to a quarter of the 1-thread speed
-# (bench_sim, load average 6 on 2 cores: omp 1.5e6 vs workqueue 6.3e6 particle-steps/s).
-# It must be set before the first parallel loop runs.
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
+# Threading layer: numba's default (TBB, else OpenMP, else its own "workqueue"), unless the
+# user sets NUMBA_THREADING_LAYER. Measured on 2 cores (bench_sim, paper-size bonded pile):
+# on an idle machine OpenMP ran 11.6e6 particle-steps/s against workqueue's 3.6e6, and a
+# 265-grain quick run took 0.6 s against 6.5 s; but OpenMP's threads spin-wait between the two
+# parallel loops of every step, so on a machine whose cores are oversubscribed (load average 6)
+# it fell to 1.5e6 against workqueue's 6.3e6. Oversubscribed users: NUMBA_THREADING_LAYER=workqueue.
 
 JIT_FLAGS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
