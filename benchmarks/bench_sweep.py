@@ -2,7 +2,7 @@
 Dask LocalCluster (real scheduler and worker processes on loopback). Prints the times and the
 speed-ups; ``--json`` prints one JSON object.
 
-    python benchmarks/bench_sweep.py [--runs 8] [--duration 0.05] [--json]
+    python benchmarks/bench_sweep.py [--runs 8] [--duration 0.25] [--json]
 
 Every configuration runs the same combinations (plate x positions across the flat top) into
 its own folder, so no run is reused between them; the packed pile is built once first and
@@ -34,7 +34,7 @@ def _spec(folder: Path, runs: int, duration: float) -> Path:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=8)
-    ap.add_argument("--duration", type=float, default=0.05, help="simulated s per run")
+    ap.add_argument("--duration", type=float, default=0.25, help="simulated s per run (0.25 = a whole quick run)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
