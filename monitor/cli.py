@@ -57,13 +57,13 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
         layout = load_regions(regions_file) if regions_file else None
         with warnings.catch_warnings():
             warnings.showwarning = show
-            records, scenario = open_records(log, follow=follow, stdin=click.get_binary_stream("stdin"),
+            records, scenario = open_records(log, follow=follow, stdin=sys.stdin.buffer,
                                              stall_timeout=stall_timeout)
             layout = layout or default_regions(scenario)
             mon = Monitor(scenario, edge_rule=rule, regions=layout, membership=membership,
                           watch=[(layout.alarm_region, m) for m in watch] if watch else None,
                           detector_factory=JumpDetector)
-            out = click.get_text_stream("stdout")
+            out = sys.stdout
             sinks = [JsonLinesSink(out) if as_json else TextSink(out, region=mon.layout.alarm_region, every=every)]
             if metrics_out:
                 sinks.append(ParquetSink(metrics_out))

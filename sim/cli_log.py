@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import sys
 import warnings
 from pathlib import Path
 from typing import Any, Iterator
@@ -103,7 +104,7 @@ def export(log_path: Path, out_dir: Path, every: int) -> None:
 
         with open_log(log_path) as lf:
             with click.progressbar(length=lf.frame_count, label="exporting frames",
-                                   file=click.get_text_stream("stderr")) as bar:
+                                   file=sys.stderr) as bar:
                 result = export_parquet(lf, out_dir, every=every, progress=bar.update)
     click.echo(f"wrote {result['particles']} ({result['particle_rows']} rows) and "
                f"{result['contacts']} ({result['contact_rows']} rows) from {result['frames']} frames")
