@@ -95,8 +95,12 @@ def test_sigkilled_writer_loses_nothing_flushed(tmp_path):
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=60)
+        proc.stdout.close()
     follower.join(timeout=60)
     assert not follower.is_alive()
+    # the record of warnings is process-wide: a ResourceWarning from some other object that the
+    # garbage collector happened to finalise meanwhile is not the follower's
+    caught = [w for w in caught if not issubclass(w.category, ResourceWarning)]
     frames = [r for r in got if isinstance(r, Frame)]
     assert [f.index for f in frames] == list(range(n))
     assert_records_equal(frames, [make_frame(k, 0.001 * k) for k in range(n)])
