@@ -662,6 +662,16 @@ class _Cursor:
     def u64(self) -> int:
         return self._unpack("<Q", 8)
 
+    def records(self) -> Iterator[tuple[int, "_Cursor"]]:
+        """(opcode, body) of each record from here to the end; _Short at a cut-off record."""
+        while self.pos < self.end:
+            op = self.take(1)[0]
+            body = _Cursor(self.buf, self.pos + 8, self.pos + 8 + self.u64())
+            if body.end > self.end:
+                raise _Short
+            self.pos = body.end
+            yield op, body
+
     def string(self) -> str:
         try:
             return str(self.take(self.u32()), "utf-8")
@@ -879,15 +889,9 @@ class _Decoder:
         data = _decompress(compression, c.take(c.u64()), size, where)
         if crc and zlib.crc32(data) != crc:
             raise LogFormatError(f"{where}: CRC mismatch (corrupt data)")
-        inner = _Cursor(data)
         out = []
         try:
-            while inner.pos < inner.end:
-                op = inner.take(1)[0]
-                body = _Cursor(data, inner.pos + 8, inner.pos + 8 + inner.u64())
-                if body.end > inner.end:
-                    raise _Short
-                inner.pos = body.end
+            for op, body in _Cursor(data).records():
                 if op == Opcode.SCHEMA:
                     self._schema(body)
                 elif op == Opcode.CHANNEL:
@@ -1212,14 +1216,8 @@ class LogFile(_MetaView):
         refs: list[_ChunkRef] = []
         stats = False
         summary = memoryview(self._read_at(summary_start, footer_at - summary_start))
-        c = _Cursor(summary)
         try:
-            while c.pos < c.end:
-                op = c.take(1)[0]
-                body = _Cursor(summary, c.pos + 8, c.pos + 8 + c.u64())
-                if body.end > c.end:
-                    return False
-                c.pos = body.end
+            for op, body in _Cursor(summary).records():
                 if op == Opcode.SCHEMA:
                     d._schema(body)
                 elif op == Opcode.CHANNEL:
