@@ -223,7 +223,7 @@ def srm(scenario, positions, k_min, k_max, tolerance, velocity_threshold, worker
     if as_json:
         click.echo(json.dumps(j))
         return
-    click.echo(f"F_s = {j['fs']}  (failure: E speed > {velocity_threshold:g} mm/s at the end of the run)")
+    click.echo(f"F_s {j['fs_bound']}  (failure: E speed > {velocity_threshold:g} mm/s at the end of the run)")
     for p, d in j["positions"].items():
         click.echo(f"  {p}: F_s {d['fs']}, first failed k {d['first_failed_k']}, E settles at "
                    f"{_fmt_s(d['e_settle_time_s'])}, alarm onset {_fmt_s(d['alarm_time_s'])} ({d['runs']} runs)")

@@ -140,9 +140,20 @@ class SrmResult:
 
     @property
     def fs(self) -> float | None:
-        """The slope's safety factor: the smallest critical k over the positions."""
-        vals = [b.critical for b in self.positions.values() if b.critical is not None]
-        return min(vals) if vals else None
+        """The slope's safety factor: the smallest critical k over the positions; None when a
+        position fails already at k_min (then F_s < k_min: see :attr:`fs_bound`)."""
+        vals = [b.critical for b in self.positions.values()]
+        return None if not vals or any(v is None for v in vals) else min(vals)
+
+    @property
+    def fs_bound(self) -> str:
+        """F_s as a statement that also covers unbracketed searches, e.g. ``"1.121"``,
+        ``"< 1"`` (a position failed at k_min) or ``">= 1.5"`` (stable up to k_max)."""
+        bs = list(self.positions.values())
+        if any(b.critical is None for b in bs):
+            return f"< {min(b.k_min for b in bs):g}"
+        low = min(bs, key=lambda b: b.critical)
+        return f">= {low.critical:g}" if low.failed is None else f"{low.critical:g}"
 
     def to_json(self) -> dict[str, Any]:
         per = {}
@@ -154,7 +165,8 @@ class SrmResult:
                         "alarm_time_s": crit.get("alarm_time_s"),
                         "settle_minus_alarm_s": _diff(crit.get("e_settle_time_s"), crit.get("alarm_time_s")),
                         "runs": len([r for r in self.rows if r["position"] == pos])}
-        return {"fs": self.fs, "velocity_threshold_m_s": self.velocity_threshold, "positions": per,
+        return {"fs": self.fs, "fs_bound": self.fs_bound, "velocity_threshold_m_s": self.velocity_threshold,
+                "positions": per,
                 "runs": self.rows}
 
 
@@ -241,7 +253,7 @@ def srm_figure(result: SrmResult, folder, runs: Sequence[dict[str, Any]] | None 
         ax.set_yscale("log")
         ax.legend(fontsize="x-small", ncols=2)
     axes[-1, 0].set_xlabel("time (s)")
-    fig.suptitle(f"E probe speed across strength-reduction factors (F_s = {result.fs})")
+    fig.suptitle(f"E probe speed across strength-reduction factors (F_s {result.fs_bound})")
     files = figures.save(fig, Path(folder) / "srm_e_speed")
     plt.close(fig)
     return files

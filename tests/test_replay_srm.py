@@ -45,3 +45,20 @@ def test_e_settle_time_is_when_speed_stays_below_threshold():
     result = SimpleNamespace(probe=probe, summary=SimpleNamespace(e_peak_time_s=0.2))
     assert e_settle_time(result, 1e-3) == pytest.approx(0.6)
     assert e_settle_time(result, 1e-5) is None
+
+
+def test_overall_fs_is_the_smallest_and_says_when_unbracketed():
+    from replay.srm import SrmResult
+
+    def search(critical, k_max=1.5):
+        b = Bisection(1.0, k_max, 0.01)
+        while not b.done:
+            k = b.next_k()
+            b.record(k, critical is not None and k > critical)
+        return b
+
+    both = SrmResult({"A": search(1.12), "B": search(1.3)}, rows=[], velocity_threshold=1e-3)
+    assert both.fs == both.positions["A"].critical and both.fs_bound == f"{both.fs:g}"
+    assert SrmResult({"A": search(0.5), "B": search(1.3)}, [], 1e-3).fs is None
+    assert SrmResult({"A": search(0.5), "B": search(1.3)}, [], 1e-3).fs_bound == "< 1"
+    assert SrmResult({"B": search(None)}, [], 1e-3).fs_bound == ">= 1.5"
