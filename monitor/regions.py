@@ -173,10 +173,7 @@ def load_regions(path: str | Path) -> RegionLayout:
         One line naming the file and the bad entry.
     """
     path = Path(path)
-    data = read_toml(path, RegionError, "region file")
-    unknown = set(data) - {"region", "alarm_region"}
-    if unknown:
-        raise RegionError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}")
+    data = read_toml(path, RegionError, "region file", allowed={"region", "alarm_region"})
     entries = data.get("region")
     if not isinstance(entries, list) or not entries:
         raise RegionError(f"{path}: needs at least one [[region]] table")

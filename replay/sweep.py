@@ -72,10 +72,7 @@ class SweepSpec:
 def load_sweep(path: str | Path) -> SweepSpec:
     """Read and check a sweep spec; every combination is built once here to fail early."""
     path = Path(path)
-    data = read_toml(path, SweepError, "sweep spec")
-    unknown = set(data) - {"scenario", "parameters"}
-    if unknown:
-        raise SweepError(f"{path}: unknown key(s) {', '.join(sorted(unknown))} (use scenario and [parameters])")
+    data = read_toml(path, SweepError, "sweep spec", allowed={"scenario", "parameters"})
     params = data.get("parameters")
     if not isinstance(params, dict) or not params:
         raise SweepError(f"{path}: [parameters] must list at least one parameter with its values")

@@ -472,18 +472,25 @@ def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenar
     return scenario
 
 
-def read_toml(path: str | Path, error: type[Exception] = ScenarioError, what: str = "file") -> dict[str, Any]:
-    """Parse a TOML file; a missing, unreadable or malformed file raises ``error`` with one
-    line naming the file (``what`` says what kind of file it should have been)."""
+def read_toml(path: str | Path, error: type[Exception] = ScenarioError, what: str = "file",
+              allowed: set[str] | None = None) -> dict[str, Any]:
+    """Parse a TOML file; a missing, unreadable or malformed file, or (with ``allowed``) a
+    top-level key not in ``allowed``, raises ``error`` with one line naming the file
+    (``what`` says what kind of file it should have been)."""
     path = Path(path)
     try:
-        return tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise error(f"{path}: no such {what}") from None
     except OSError as exc:
         raise error(f"{path}: cannot read ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{path}: invalid TOML ({exc})") from None
+    unknown = set(data) - allowed if allowed is not None else set()
+    if unknown:
+        raise error(f"{path}: unknown key(s) {', '.join(sorted(unknown))} "
+                    f"(a {what} has {', '.join(sorted(allowed))})")
+    return data
 
 
 def scenario_toml(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
