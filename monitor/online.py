@@ -43,7 +43,7 @@ from sim.scenario import Scenario
 
 from .detectors import Alarm, Detector, JumpDetector
 from .metrics import METRIC_NAMES, NetworkMetrics, graph_metrics
-from .network import DEFAULT_EDGE_RULE, EdgeRule, make_edge_rule, pair_keys
+from .network import DEFAULT_EDGE_RULE, EdgeRule, make_edge_rule
 from .regions import Membership, RegionLayout, default_regions
 
 
@@ -403,7 +403,6 @@ class ParquetSink:
             self.meta["summary"] = {k: _finite_or_none(v) for k, v in event.to_dict().items()}
 
     def close(self) -> None:
-        import pyarrow as pa
         import pyarrow.parquet as pq
 
         table = metrics_table(self.rows)

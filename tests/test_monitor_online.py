@@ -72,20 +72,25 @@ def test_no_alarm_without_the_crack(scenario):
     assert mon.summary().alarm_time_s is None
 
 
-def test_frame_metrics_equal_networkx(scenario):
-    frame = hex_pile_frame(scenario, n_particles=500, contacts=1050, seed=5)
-    mon = Monitor(scenario, edge_rule="all")
-    events = mon.process(frame)
-    edges = mon.edge_rule.edges(frame.contacts)
-    masks = mon.layout.masks(frame.particles.x, frame.particles.y)
-    for event, mask in zip(events, masks):
+def assert_regions_match_networkx(metrics_by_region, names, masks, edges):
+    """Each region's metrics equal a networkx recomputation of its induced subgraph."""
+    for name, mask in zip(names, masks):
         members = np.flatnonzero(mask)
         local = np.full(len(mask), -1)
         local[members] = np.arange(len(members))
         sel = mask[edges[:, 0]] & mask[edges[:, 1]]
         ref = networkx_metrics(len(members), np.column_stack((local[edges[sel, 0]], local[edges[sel, 1]])))
         for k, v in ref.to_dict().items():
-            assert getattr(event.metrics, k) == pytest.approx(v, rel=1e-10, nan_ok=True), (event.region, k)
+            assert getattr(metrics_by_region[name], k) == pytest.approx(v, rel=1e-10, nan_ok=True), (name, k)
+
+
+def test_frame_metrics_equal_networkx(scenario):
+    frame = hex_pile_frame(scenario, n_particles=500, contacts=1050, seed=5)
+    mon = Monitor(scenario, edge_rule="all")
+    events = mon.process(frame)
+    masks = mon.layout.masks(frame.particles.x, frame.particles.y)
+    assert_regions_match_networkx({e.region: e.metrics for e in events}, mon.layout.names, masks,
+                                  mon.edge_rule.edges(frame.contacts))
 
 
 def test_unchanged_regions_keep_their_values(scenario):
@@ -292,17 +297,9 @@ def test_quick_run_between_a_and_b_alarms_between_first_breaks_and_e_peak(tmp_pa
     frame = [r for r in records if isinstance(r, Frame)][-1]
     check = Monitor(scenario, edge_rule="all")
     events = check.process(frame)
-    edges = make_edge_rule("all").edges(frame.contacts)
     masks = check.membership.masks(frame.particles.id, frame.particles.x, frame.particles.y)
-    by_region = {e.region: e.metrics for e in events if isinstance(e, MetricsEvent)}
-    for name, mask in zip(check.layout.names, masks):
-        members = np.flatnonzero(mask)
-        local = np.full(len(mask), -1)
-        local[members] = np.arange(len(members))
-        sel = mask[edges[:, 0]] & mask[edges[:, 1]]
-        ref = networkx_metrics(len(members), np.column_stack((local[edges[sel, 0]], local[edges[sel, 1]])))
-        for k, v in ref.to_dict().items():
-            assert getattr(by_region[name], k) == pytest.approx(v, rel=1e-10, nan_ok=True), (name, k)
+    assert_regions_match_networkx({e.region: e.metrics for e in events if isinstance(e, MetricsEvent)},
+                                  check.layout.names, masks, make_edge_rule("all").edges(frame.contacts))
     breaks = sorted(r.t for r in records if isinstance(r, BondBreak))
     assert summary.alarm_time_s is not None
     assert breaks and breaks[0] - s.run.frame_interval <= summary.alarm_time_s < summary.e_peak_time_s

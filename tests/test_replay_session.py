@@ -1,6 +1,5 @@
 import json
 
-import numpy as np
 import pytest
 
 from monitor.online import JsonLinesSink, Monitor, run
