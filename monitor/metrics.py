@@ -40,7 +40,9 @@ from dataclasses import asdict, dataclass
 import igraph as ig
 import numpy as np
 
+# the C-level calls, without the Python wrappers' result objects (Histogram, VertexClustering)
 _path_length_hist = ig.GraphBase.path_length_hist
+_components = ig.GraphBase.connected_components
 
 
 @dataclass(frozen=True)
@@ -100,10 +102,10 @@ def graph_metrics(graph: ig.Graph) -> NetworkMetrics:
     e = graph.ecount()
     if n == 0:
         return NetworkMetrics(0, 0, math.nan, math.nan, math.nan, 0, math.nan, math.nan, math.nan)
-    comps = graph.connected_components()
-    sizes = comps.sizes()
+    membership = np.asarray(_components(graph), dtype=np.int64)
+    sizes = np.bincount(membership)
     giant = int(np.argmax(sizes))
-    multi = [k for k, s in enumerate(sizes) if s >= 2]
+    multi = np.flatnonzero(sizes >= 2).tolist()
     if len(multi) <= 1:
         # one non-trivial component (or none): the rest are lone grains with no pairs
         pooled = _hist(graph) if multi else np.zeros(1, dtype=np.int64)
@@ -115,7 +117,8 @@ def graph_metrics(graph: ig.Graph) -> NetworkMetrics:
             if sizes[k] == 2:
                 h = np.array([0, 1], dtype=np.int64)
             else:
-                h = _hist(graph.induced_subgraph(comps[k], implementation="create_from_scratch"))
+                h = _hist(graph.induced_subgraph(np.flatnonzero(membership == k).tolist(),
+                                                 implementation="create_from_scratch"))
             pooled = _add(pooled, h)
             if k == giant:
                 giant_hist = h
@@ -128,7 +131,7 @@ def graph_metrics(graph: ig.Graph) -> NetworkMetrics:
         clustering=float(graph.transitivity_avglocal_undirected(mode="zero")),
         avg_shortest_path=_mean_distance(pooled),
         components=len(sizes),
-        largest_component_share=sizes[giant] / n,
+        largest_component_share=int(sizes[giant]) / n,
         largest_component_avg_shortest_path=_mean_distance(giant_hist),
         efficiency=efficiency,
     )

@@ -67,6 +67,16 @@ def sorted_unique(keys: np.ndarray) -> np.ndarray:
     return s[keep]
 
 
+def in_sorted(keys: np.ndarray, sorted_keys: np.ndarray) -> np.ndarray:
+    """Which of ``keys`` occur in the sorted array ``sorted_keys``, ``(len(keys),)`` bool
+    (one binary search per key; ``np.isin`` re-sorts both arrays each call)."""
+    if len(sorted_keys) == 0:
+        return np.zeros(len(keys), dtype=bool)
+    at = np.searchsorted(sorted_keys, keys)
+    np.minimum(at, len(sorted_keys) - 1, out=at)
+    return sorted_keys[at] == keys
+
+
 def keys_to_edges(keys: np.ndarray) -> np.ndarray:
     """Inverse of :func:`pair_keys`: ``(E, 2)`` int64 array of ``(i, j)`` with ``i < j``."""
     keys = np.asarray(keys, dtype=np.int64)
@@ -161,7 +171,7 @@ class PersistentContacts(EdgeRule):
         self._history.append(keys)
         out = keys
         for older in list(self._history)[:-1]:
-            out = out[np.isin(out, older, assume_unique=True)]
+            out = out[in_sorted(out, older)]
         return out
 
     def mask(self, contacts: Contacts) -> np.ndarray:  # pragma: no cover - stateful

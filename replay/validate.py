@@ -11,6 +11,9 @@ the plate never touching) scores false alarms. The checks are the paper's claims
 4. slip angles ordered A > B > C (paper: 63, 40, 31 degrees);
 5. the quiet pile at rest does not alarm.
 
+Plate positions between the named ones (given as x in mm) are held to the same claims: one
+between A and C to 1, 3 and 4 in its place by distance from the crest, one beyond D to 2.
+
 Each check is made per seed; the report says which failed and by how much. Nothing here is
 fitted: the detector runs with its defaults, chosen on other data (see ``docs/monitor.md``).
 """
@@ -110,14 +113,35 @@ def _diff(a, b):
     return None if a is None or b is None else a - b
 
 
-def checks_for_seed(rows: list[dict[str, Any]], seed: int, tolerance: float) -> list[Check]:
-    """The paper's claims (module docstring) on one seed's rows."""
-    by = {r["position"]: r for r in rows if r["seed"] == seed}
+def checks_for_seed(rows: list[dict[str, Any]], seed: int, tolerance: float,
+                    named_x_mm: dict[str, float] | None = None) -> list[Check]:
+    """The paper's claims (module docstring) on one seed's rows.
+
+    With ``named_x_mm`` (the scenario's A-D plate centres, mm), a row at an unnamed plate
+    position between A and C (inclusive) is held to A-C's claims -- an alarm near its E peak,
+    and its place in the orderings by distance from the crest -- and one at D or farther
+    from the crest than D to D's (no alarm, no slip). Without it only named rows are checked.
+    """
+    mine = [r for r in rows if r["seed"] == seed]
+    by = {r["position"]: r for r in mine}
+    slipping = [r for r in mine if r["position"] in ("A", "B", "C")]
+    quiet = [r for r in mine if r["position"] == "D"]
+    if named_x_mm and "A" in named_x_mm and "C" in named_x_mm:
+        xa, xc = named_x_mm["A"], named_x_mm["C"]
+        toward = 1.0 if xa > xc else -1.0  # +1: the crest is on the +x side of the plates
+        xd = named_x_mm.get("D", -toward * math.inf)
+        for r in mine:
+            if r["position"] in PAPER or r["position"] == REST or r.get("x_mm") is None:
+                continue
+            u = toward * r["x_mm"]
+            if toward * xc <= u <= toward * xa:
+                slipping.append(r)
+            elif u <= toward * xd:
+                quiet.append(r)
+        slipping.sort(key=lambda r: -toward * r["x_mm"])  # nearest the crest first
     out: list[Check] = []
-    for pos in ("A", "B", "C"):
-        r = by.get(pos)
-        if r is None:
-            continue
+    for r in slipping:
+        pos = r["position"]
         a, p = r.get("alarm_time_s"), r.get("e_peak_time_s")
         if a is None:
             out.append(Check(f"{pos} alarms near its E peak", seed, False, f"{pos}: no alarm"))
@@ -126,25 +150,25 @@ def checks_for_seed(rows: list[dict[str, Any]], seed: int, tolerance: float) -> 
             out.append(Check(f"{pos} alarms near its E peak", seed, abs(gap) <= tolerance,
                              f"{pos}: alarm {a:.4f} s, E peak {p:.4f} s, off by {gap:+.4f} s "
                              f"(tolerance {tolerance:g} s)"))
-    if "D" in by:
-        r = by["D"]
-        quiet = r.get("alarm_time_s") is None and r.get("slip_angle_deg") is None
-        out.append(Check("D neither alarms nor slips", seed, quiet,
-                         f"D: alarm {_s(r.get('alarm_time_s'))}, slip angle {_deg(r.get('slip_angle_deg'))}"))
+    for r in quiet:
+        pos = r["position"]
+        calm = r.get("alarm_time_s") is None and r.get("slip_angle_deg") is None
+        out.append(Check(f"{pos} neither alarms nor slips", seed, calm,
+                         f"{pos}: alarm {_s(r.get('alarm_time_s'))}, slip angle {_deg(r.get('slip_angle_deg'))}"))
     if REST in by:
         r = by[REST]
         out.append(Check("pile at rest does not alarm", seed, r.get("alarm_time_s") is None,
                          f"rest: alarm {_s(r.get('alarm_time_s'))}"))
-    present = [p for p in ("A", "B", "C") if p in by]
-    if len(present) >= 2:
-        times = [by[p].get("alarm_time_s") for p in present]
+    if len(slipping) >= 2:
+        labels = [r["position"] for r in slipping]
+        times = [r.get("alarm_time_s") for r in slipping]
         ok = all(t is not None for t in times) and all(x < y for x, y in zip(times, times[1:]))
-        out.append(Check("alarm onsets ordered A < B < C", seed, ok,
-                         ", ".join(f"{p} {_s(t)}" for p, t in zip(present, times))))
-        angles = [by[p].get("slip_angle_deg") for p in present]
+        out.append(Check("alarm onsets ordered " + " < ".join(labels), seed, ok,
+                         ", ".join(f"{p} {_s(t)}" for p, t in zip(labels, times))))
+        angles = [r.get("slip_angle_deg") for r in slipping]
         ok = all(a is not None for a in angles) and all(x > y for x, y in zip(angles, angles[1:]))
-        out.append(Check("slip angles ordered A > B > C", seed, ok,
-                         ", ".join(f"{p} {_deg(a)}" for p, a in zip(present, angles))))
+        out.append(Check("slip angles ordered " + " > ".join(labels), seed, ok,
+                         ", ".join(f"{p} {_deg(a)}" for p, a in zip(labels, angles))))
     return out
 
 
@@ -194,7 +218,8 @@ def validate(scenario: str | Scenario = "paper", *, positions: Sequence[str] = (
         result = None if o.error else replay_log(o.log)
         results.append(result)
         rows.append(score(result, o))
-    checks = [c for seed in seeds for c in checks_for_seed(rows, seed, tolerance)]
+    named = {k: v * 1e3 for k, v in base.plate.positions.items()}
+    checks = [c for seed in seeds for c in checks_for_seed(rows, seed, tolerance, named)]
     for r in rows:
         if r["error"]:
             checks.append(Check("run finished", r["seed"], False, f"{r['position']}: {r['error']}"))

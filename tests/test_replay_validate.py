@@ -33,3 +33,22 @@ def test_position_scenarios_cover_positions_seeds_and_a_quiet_run():
     assert [(s.seed, s.plate.position) for s in ss] == [(1, "A"), (1, None), (1, REST), (2, "A"), (2, None), (2, REST)]
     assert ss[1].plate.x == pytest.approx(-0.030)
     assert ss[2].plate.speed == 0.0
+
+
+def test_positions_between_the_named_ones_are_held_to_the_same_claims():
+    named = {"A": -52.5, "B": -62.5, "C": -72.5, "D": -82.5}
+    rows = [_row("A", 0.20, 0.20, 63.0), _row("-57.5", 0.25, 0.30, 50.0), _row("B", 0.30, 0.30, 40.0),
+            _row("C", 0.60, 0.60, 31.0), _row("-77.5", 0.7, 0.7, 20.0), _row("D", None, 0.8, None),
+            _row("-90.0", 0.4, 0.8, None)]
+    for r in rows:
+        r["x_mm"] = named[r["position"]] if r["position"] in named else float(r["position"])
+    checks = {c.name: c for c in checks_for_seed(rows, 1, tolerance=0.01, named_x_mm=named)}
+    # -57.5 is between A and C: its alarm is 0.05 s off its E peak, in order by distance
+    assert not checks["-57.5 alarms near its E peak"].passed
+    assert checks["alarm onsets ordered A < -57.5 < B < C"].passed
+    assert checks["slip angles ordered A > -57.5 > B > C"].passed
+    # -90 is beyond D: held to D's claim; -77.5 (between C and D) has no claim
+    assert not checks["-90.0 neither alarms nor slips"].passed and checks["D neither alarms nor slips"].passed
+    assert not any("-77.5" in name for name in checks)
+    # without the named positions only the named rows are checked, as before
+    assert not any("-57.5" in c.name for c in checks_for_seed(rows, 1, tolerance=0.01))
