@@ -3,7 +3,7 @@
 Runs :func:`sim.run.run_scenario` for each plate position (the pile is packed once and reused)
 and prints, per position: the E probe's downward peak (time, m/s), the plate force peak (time,
 N, plate travel), bonds broken, the sliding mass to the slope side of the plate (grains moved
-more than ``--slip-mm``) and the fitted slip-surface angle (:func:`replay.response.slip_surface`).
+more than ``--slip-mm``) and the slip-surface angle (:func:`replay.response.crack_surface`).
 With ``--png`` it also draws the displacement field of each run for a look by eye.
 
     NUMBA_NUM_THREADS=1 python benchmarks/calibrate_slope.py --scenario paper A B C D \
@@ -73,23 +73,8 @@ def slip_base_angle(first, d: np.ndarray, edge: float, scenario, min_disp: float
     return float(math.degrees(math.atan(abs(slope))))
 
 
-def slip_chord_angle(first, d: np.ndarray, edge: float, scenario, min_disp: float) -> float | None:
-    """Angle of the chord from the plate's slope-side edge on the top surface to where the
-    sliding mass leaves the face (the lowest grain on the face, in the first frame, that moved
-    more than ``min_disp``) -- the crack-surface angle as read off a displacement picture."""
-    x, y = first.particles.x, first.particles.y
-    dcol = scenario.pile.particle_diameter
-    surf = np.array([scenario.surface_y(float(v)) for v in x])
-    on_face = (x > scenario.pile.crest_x) & (y > surf - 1.5 * dcol) & (x > edge)
-    moved = on_face & (d > min_disp)
-    if not moved.any():
-        return None
-    k = np.flatnonzero(moved)[np.argmin(y[moved])]
-    return float(math.degrees(math.atan2(scenario.pile_top_y - y[k], x[k] - edge)))
-
-
 def analyse(log_path: Path, scenario, slip_mm: float) -> dict:
-    from replay.response import slip_surface
+    from replay.response import crack_surface, slip_surface
     from sim.frame import BondBreak, Frame, PlateSample, ProbeSample, RunEnd
     from sim.log import open_log
 
@@ -110,10 +95,9 @@ def analyse(log_path: Path, scenario, slip_mm: float) -> dict:
     first, last = frames[0], frames[-1]
     d = np.hypot(last.particles.x - first.particles.x, last.particles.y - first.particles.y)
     right = first.particles.x > edge
-    try:  # replay's fit, for reference (its signature is replay's to change)
-        surface = slip_surface(first, last, plate_right_edge=edge, min_displacement=slip_mm * 1e-3)
-    except TypeError:
-        surface = None
+    crack = crack_surface(breaks, first, last, scenario)
+    # the displacement chord alone (no crest-drop condition), as read off a displacement picture
+    chord = slip_surface(first, last, scenario, min_displacement=slip_mm * 1e-3, min_crest_drop=-math.inf)
     moving = np.flatnonzero(np.hypot(vx, vy) > ONSET_SPEED)
     base_angle = slip_base_angle(first, d, edge, scenario, slip_mm * 1e-3)
     return {
@@ -129,9 +113,10 @@ def analyse(log_path: Path, scenario, slip_mm: float) -> dict:
         "sliding_grains_slope_side": int(((d > slip_mm * 1e-3) & right).sum()),
         "runout_grains_5mm": int(((d > 5e-3) & right).sum()),
         "max_displacement_slope_side_mm": float(d[right].max()) * 1e3 if right.any() else 0.0,
-        "slip_angle_deg": None if surface is None else float(surface.angle_deg),
+        "slip_angle_deg": None if crack is None else float(crack.angle_deg),
+        "slide_mm": None if crack is None else float(crack.slide) * 1e3,
         "slip_base_angle_deg": base_angle,
-        "slip_chord_angle_deg": slip_chord_angle(first, d, edge, scenario, slip_mm * 1e-3),
+        "slip_chord_angle_deg": None if chord is None else float(chord.angle_deg),
         "e_onset_t_s": float(t[moving[0]]) if moving.size else None,
         "e_settled_t_s": float(t[moving[-1]]) if moving.size else None,
         "e_final_drop_mm": float(last.particles.y[_probe(first, scenario)].mean()

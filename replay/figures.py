@@ -137,6 +137,40 @@ def plot_force_network(frame: Frame, edges: np.ndarray, *, region_of: np.ndarray
     return ax
 
 
+def plot_slip_surface(first: Frame, last: Frame, breaks: Sequence[BondBreak], crack=None, *, ax=None):
+    """Where the slope slid (paper Figs. 2-4): each grain at its start, coloured by how far it
+    moved (log scale, 1 um - 10 mm), every broken bond as a cross, the crack that reached the
+    face in red and its chord (the slip angle) as a dashed line.
+
+    ``crack`` is a :class:`replay.response.CrackSurface` or None (no slip).
+    """
+    from matplotlib.colors import LogNorm
+
+    from .response import displacement
+
+    ax = _ax(ax)
+    p = first.particles
+    moved = np.linalg.norm(displacement(first, last)[p.id], axis=1) * MM
+    sc = ax.scatter(p.x * MM, p.y * MM, c=np.clip(np.nan_to_num(moved), 1e-3, 10), s=6, cmap="viridis",
+                    norm=LogNorm(1e-3, 10))
+    ax.figure.colorbar(sc, ax=ax, label="displacement over the run (mm)")
+    if breaks:
+        xy = np.array([[b.x, b.y] for b in breaks]) * MM
+        ax.plot(xy[:, 0], xy[:, 1], "x", color="0.4", ms=3, label=f"broken bonds ({len(breaks)})")
+        if crack is not None:
+            c = xy[crack.breaks]
+            ax.plot(c[:, 0], c[:, 1], "x", color="tab:red", ms=4, label="crack to the face")
+            ax.plot([crack.edge[0] * MM, crack.toe[0] * MM], [crack.edge[1] * MM, crack.toe[1] * MM], "--",
+                    color="tab:red", lw=1.5, label=f"slip surface {crack.angle_deg:.1f} deg")
+        ax.legend(fontsize="small", loc="lower left")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_title("no slip surface" if crack is None else
+                 f"slip surface {crack.angle_deg:.1f} deg, face slid {crack.slide * MM:.2f} mm")
+    return ax
+
+
 def plot_bond_breaks(breaks: Sequence[BondBreak], *, t_end: float, bins: int = 100, ax=None):
     """Bond breaks over time by mode (tension, shear), as a stacked histogram."""
     from .response import bond_break_counts

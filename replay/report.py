@@ -39,7 +39,7 @@ def run_figures(result: ReplayResult, folder: str | Path) -> list[Path]:
     """Write one run's figures into ``folder`` (PNG + SVG each); returns the files.
 
     e_velocity (Fig. 5), network_regions (Fig. 6), metrics_<name> for every region (Figs. 7-9),
-    velocity_<k> at the snapshot times (Figs. 2/4) and bond_breaks.
+    velocity_<k> at the snapshot times (Figs. 2/4), slip_surface and bond_breaks.
     """
     from monitor.regions import Membership
 
@@ -91,6 +91,13 @@ def run_figures(result: ReplayResult, folder: str | Path) -> list[Path]:
         py = _plate_y_at(result, frame.t)
         figures.plot_velocity_field(frame, ax=ax, plate=None if py is None else (plate.x, py, plate.width))
         files += figures.save(fig, folder / f"velocity_{k}")
+        plt.close(fig)
+
+    if result.first_frame is not None and result.last_frame is not None:
+        fig, ax = plt.subplots(figsize=(9, 5), layout="constrained")
+        figures.plot_slip_surface(result.first_frame, result.last_frame, result.breaks, result.slip, ax=ax)
+        ax.set_title(f"{ax.get_title()} ({tag})")
+        files += figures.save(fig, folder / "slip_surface")
         plt.close(fig)
 
     t_end = result.last_frame.t if result.last_frame is not None else 0.0

@@ -176,3 +176,112 @@ def slip_surface(first: Frame, last: Frame, scenario, *, min_displacement: float
     toe = np.array([p.x[k], p.y[k]])
     angle = math.degrees(math.atan2(edge[1] - toe[1], toe[0] - edge[0]))
     return SlipSurface(angle_deg=angle, edge=edge, toe=toe, crest_drop=crest_drop, sliding=sliding)
+
+
+@dataclass(frozen=True)
+class CrackSurface:
+    """A crack of broken bonds that runs from under the plate out to the slope face.
+
+    Attributes
+    ----------
+    angle_deg : float
+        Angle to the horizontal of the chord from ``edge`` to ``toe``, degrees.
+    edge : (2,) float64, m
+        Where the crack starts: the plate's slope-side edge on the pile top.
+    toe : (2,) float64, m
+        Where the crack comes out on the face: its lowest break near a face grain.
+    breaks : (K,) int64
+        Indices (into the breaks given) of the breaks that form the crack.
+    slide : float, m
+        Median displacement of the face grains above the toe along the chord (down the slip
+        surface), m.
+    """
+
+    angle_deg: float
+    edge: np.ndarray
+    toe: np.ndarray
+    breaks: np.ndarray
+    slide: float
+
+
+def _linked_groups(points: np.ndarray, link: float) -> np.ndarray:
+    """Group label per point: points closer than ``link`` (m) are in one group, (K,) int64."""
+    k = len(points)
+    label = np.full(k, -1, dtype=np.int64)
+    near = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2) < link
+    group = 0
+    for start in range(k):
+        if label[start] >= 0:
+            continue
+        label[start] = group
+        frontier = [start]
+        while frontier:
+            nxt = np.flatnonzero(near[frontier].any(axis=0) & (label < 0))
+            label[nxt] = group
+            frontier = nxt.tolist()
+        group += 1
+    return label
+
+
+def crack_surface(breaks: Sequence[BondBreak], first: Frame, last: Frame, scenario, *,
+                  link: float | None = None, min_slide: float | None = None) -> CrackSurface | None:
+    """The sliding crack surface, from the broken bonds, or None when no crack runs through.
+
+    The paper's slip is a "sliding crack surface" from the plate to the slope face. Here the
+    breaks of the whole run are linked into cracks (two breaks closer than ``link`` belong to
+    one crack; default three grain diameters: only about two of a grain's five or so contacts
+    are bonded, so a crack also runs through unbonded contacts, which leave no break, for a
+    grain or two); the slope slipped when one crack holds both a break under the plate (within
+    two grains of its footprint, in the top three grain layers) and one near the slope face
+    (within three grains of a surface grain beyond the plate's slope-side edge, below the top
+    three layers), and the face above where it comes out moved down along the crack by more than
+    ``min_slide`` (default a tenth of a grain: the soil outside the crack moves by microns). A
+    bonded block can slide a millimetre along such a crack and jam, which a displacement
+    threshold of a grain misses; a plate that only crushes the soil under it breaks bonds that
+    do not reach the face, and a face that was only pushed up (heave) did not slide.
+
+    The angle is the chord from the plate's slope-side edge on the pile top to where the crack
+    comes out on the face (its lowest face break), as one reads it off a picture of the crack.
+
+    Parameters
+    ----------
+    breaks : the run's :class:`~sim.frame.BondBreak` records (positions in m)
+    first, last : the run's first frame (the pile surface before loading) and last frame
+    scenario : sim.scenario.Scenario
+    link, min_slide : m, optional
+    """
+    if not breaks:
+        return None
+    grain = scenario.pile.particle_diameter
+    link = 3.0 * grain if link is None else link
+    min_slide = 0.1 * grain if min_slide is None else min_slide
+    pts = np.array([[b.x, b.y] for b in breaks], dtype=np.float64)
+    top = scenario.pile_top_y
+    half = scenario.plate.width / 2
+    edge_x = scenario.plate.x + half  # the face falls to the right (sim.scenario)
+    under_plate = (np.abs(pts[:, 0] - scenario.plate.x) <= half + 2 * grain) & (pts[:, 1] >= top - 3 * grain)
+    p = first.particles
+    face = surface_grains(p.x, p.y, grain) & (p.x > edge_x + grain) & (p.y < top - 3 * grain)
+    if not under_plate.any() or not face.any():
+        return None
+    fx, fy = p.x[face], p.y[face]
+    d_face = np.min(np.hypot(pts[:, 0, None] - fx[None, :], pts[:, 1, None] - fy[None, :]), axis=1)
+    at_face = d_face <= 3.0 * grain
+    label = _linked_groups(pts, link)
+    through = np.intersect1d(label[under_plate], label[at_face])
+    if through.size == 0:
+        return None
+    members = np.flatnonzero(np.isin(label, through))
+    daylight = members[at_face[members]]
+    toe = pts[daylight[np.argmin(pts[daylight, 1])]]
+    edge = np.array([edge_x, top])
+    angle = math.degrees(math.atan2(edge[1] - toe[1], toe[0] - edge[0]))
+    # how far the face above the toe moved along the chord, down the slip surface; the median,
+    # as the face grains right at the toe may lie just below the crack
+    above = np.flatnonzero(face & (p.y > toe[1]))
+    a = math.radians(angle)
+    d = displacement(first, last)[p.id[above]]
+    slide = float(np.nanmedian(d[:, 0] * math.cos(a) - d[:, 1] * math.sin(a))) if above.size else 0.0
+    if not slide > min_slide:
+        return None
+    return CrackSurface(angle_deg=angle, edge=edge, toe=toe, breaks=members, slide=slide)

@@ -19,7 +19,7 @@ from sim.frame import BondBreak, Frame, PlateSample, ProbeSample
 from sim.log import open_log
 from sim.scenario import Scenario
 
-from .response import SlipSurface, break_burst_time, slip_surface
+from .response import CrackSurface, SlipSurface, break_burst_time, crack_surface, slip_surface
 
 
 @dataclass
@@ -40,7 +40,8 @@ class ReplayResult:
     first_frame: Frame | None
     last_frame: Frame | None
     snapshots: dict[float, Frame] = field(default_factory=dict)
-    slip: SlipSurface | None = None
+    slip: CrackSurface | None = None
+    displacement_slip: SlipSurface | None = None
 
     @property
     def lead_time_s(self) -> float | None:
@@ -65,6 +66,9 @@ class ReplayResult:
             "alarm_minus_peak_s": s.alarm_minus_peak_s,
             "lead_time_s": self.lead_time_s,
             "slip_angle_deg": None if self.slip is None else self.slip.angle_deg,
+            "slide_mm": None if self.slip is None else self.slip.slide * 1e3,
+            "displacement_slip_angle_deg": (None if self.displacement_slip is None
+                                            else self.displacement_slip.angle_deg),
             "bonds_broken": s.bonds_broken,
             "first_break_time_s": min((b.t for b in self.breaks), default=None),
             "break_burst_time_s": burst,
@@ -111,8 +115,7 @@ def _paced(records: Iterable, speed: float | None) -> Iterator:
 
 
 def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Sequence = (),
-               speed: float | None = None, snapshot_times: Sequence[float] = (),
-               slip_min_displacement: float | None = None) -> ReplayResult:
+               speed: float | None = None, snapshot_times: Sequence[float] = ()) -> ReplayResult:
     """Replay one log through the monitor.
 
     Parameters
@@ -122,8 +125,6 @@ def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Seque
     sinks : extra monitor sinks (text, JSON lines, Parquet, MCAP), as for the live monitor
     speed : pace at this many times simulated time; None = as fast as possible
     snapshot_times : times (s) at which to keep a frame (velocity-field figures)
-    slip_min_displacement : m; a grain moved more than this belongs to the sliding mass;
-        default one grain diameter
 
     Returns
     -------
@@ -160,21 +161,11 @@ def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Seque
         summary = run(_paced(tap(log.records()), speed), mon, [collector, *sinks])
 
     first, last = frames.get("first"), frames.get("last")
-    slip = None
+    slip = moved = None
     if first is not None and last is not None:
-        d = scenario.pile.particle_diameter
-        slip = find_slip(scenario, first, last,
-                         min_displacement=slip_min_displacement if slip_min_displacement is not None else d)
+        slip = crack_surface(breaks, first, last, scenario)
+        moved = slip_surface(first, last, scenario, min_displacement=scenario.pile.particle_diameter,
+                             min_crest_drop=scenario.pile.particle_diameter)
     return ReplayResult(path=path, scenario=scenario, summary=summary, metrics=metrics_table(collector.rows),
                         probe=probe, plate=plate, breaks=breaks, first_frame=first, last_frame=last,
-                        snapshots=snapshots, slip=slip)
-
-
-def find_slip(scenario: Scenario, first: Frame, last: Frame, *, min_displacement: float) -> SlipSurface | None:
-    """The run's slip surface (:func:`replay.response.slip_surface`), or None.
-
-    A grain slid when it moved more than ``min_displacement``; the slope slipped when the
-    crest soil came down by more than one grain diameter.
-    """
-    return slip_surface(first, last, scenario, min_displacement=min_displacement,
-                        min_crest_drop=scenario.pile.particle_diameter)
+                        snapshots=snapshots, slip=slip, displacement_slip=moved)

@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from replay.response import displacement, e_peak, fit_line_angle, slip_surface
-from sim.frame import Contacts, Frame, Particles, ProbeSample
+from replay.response import crack_surface, displacement, e_peak, fit_line_angle, slip_surface
+from sim.frame import BondBreak, Contacts, Frame, Particles, ProbeSample
 
 
 def _lattice_frame(positions: np.ndarray, d: float, index: int = 0, t: float = 0.0) -> Frame:
@@ -91,3 +91,51 @@ def test_e_peak_is_the_most_downward_velocity():
 def test_fit_line_angle_horizontal_and_vertical():
     assert fit_line_angle(np.array([[0, 0], [1, 0], [2, 0.0]]))[0] == pytest.approx(0.0)
     assert fit_line_angle(np.array([[0, 0], [0, 1], [0, 2.0]]))[0] == pytest.approx(90.0)
+
+
+def _crack_case(position, angle, reach=1.0, slide=0.003, gap=0.0):
+    """A hex pile, a line of bond breaks from the plate's slope-side edge at ``angle`` running
+    ``reach`` of the way to the face (with an unbroken stretch of ``gap`` m in the middle),
+    and the soil above the line moved ``slide`` m down along it."""
+    from monitor.synthetic import hex_pile_positions
+    from sim.scenario import load_scenario
+
+    s = load_scenario("paper").with_overrides(plate_position=position)
+    pos, spacing = hex_pile_positions(s, 1400)
+    first = _lattice_frame(pos, spacing)
+    edge_x = s.plate.x + s.plate.width / 2
+    a = math.radians(angle)
+    # where the line meets the face: top - (x - edge) tan(a) = top - (x - crest) tan(face)
+    tf = math.tan(math.radians(s.pile.slope_angle_deg))
+    x_out = (edge_x * math.tan(a) - s.pile.crest_x * tf) / (math.tan(a) - tf)
+    length = (x_out - edge_x) / math.cos(a) * reach
+    along = np.arange(0.0, length, 0.0015)
+    along = along[(along < length / 2 - gap / 2) | (along > length / 2 + gap / 2)]
+    breaks = [BondBreak(t=0.1, i=0, j=1, mode="shear", x=edge_x + u * math.cos(a),
+                        y=s.pile_top_y - u * math.sin(a)) for u in along]
+    above = pos[:, 1] > s.pile_top_y - (pos[:, 0] - edge_x) * math.tan(a)
+    moved = pos.copy()
+    moved[above] += slide * np.array([math.cos(a), -math.sin(a)])
+    return s, breaks, first, _moved_frame(first, moved)
+
+
+@pytest.mark.parametrize("position, angle", [("A", 50.0), ("B", 40.0), ("C", 31.0)])
+def test_crack_surface_recovers_the_angle_of_a_crack_from_the_plate_to_the_face(position, angle):
+    s, breaks, first, last = _crack_case(position, angle, gap=0.007)  # a 7 mm unbroken stretch
+    crack = crack_surface(breaks, first, last, s)
+    assert crack is not None
+    assert crack.angle_deg == pytest.approx(angle, abs=3.0)
+    assert len(crack.breaks) == len(breaks)
+    assert crack.slide == pytest.approx(0.003, rel=0.1)
+
+
+def test_no_crack_surface_when_the_crack_stops_short_or_the_face_did_not_slide():
+    s, breaks, first, last = _crack_case("B", 40.0, reach=0.3)
+    assert crack_surface(breaks, first, last, s) is None  # ends inside the pile
+    s, breaks, first, last = _crack_case("C", 31.0, gap=0.015)
+    assert crack_surface(breaks, first, last, s) is None  # two cracks 15 mm apart are not one
+    s, breaks, first, last = _crack_case("B", 40.0, slide=0.0001)
+    assert crack_surface(breaks, first, last, s) is None  # through, but the face moved 0.1 mm
+    s, breaks, first, last = _crack_case("B", 40.0, slide=-0.003)
+    assert crack_surface(breaks, first, last, s) is None  # pushed up the slope: heave
+    assert crack_surface([], first, last, s) is None
