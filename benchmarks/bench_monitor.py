@@ -16,8 +16,10 @@ so this is the latency an alarm on that frame would have); the actual alarm's ow
 is reported too.
 
 networkx is timed doing the same work (one breadth-first search per node, distances binned,
-clustering); the test suite's independent reference (``monitor.metrics.networkx_metrics``,
-three all-pairs passes) is timed too, for information.
+clustering) on the same frames, each right after the monitor processed it, so that both see the
+same load; the speed-up is the median of the per-frame ratios. The test suite's independent
+reference (``monitor.metrics.networkx_metrics``, three all-pairs passes) is timed too, for
+information.
 
 Usage: ``python benchmarks/bench_monitor.py [--json] [--frames N] [--live-frames N] [--pace S]``
 """
@@ -36,17 +38,27 @@ from pathlib import Path
 import numpy as np
 
 
-def _per_frame_ms(make_monitor, frames, repeats=1) -> float:
-    """Median over frames of the per-frame time (the median shrugs off load spikes of the
-    shared machine; networkx is timed the same way)."""
-    times = []
-    for _ in range(repeats):
-        mon = make_monitor()
-        for f in frames:
-            t0 = time.perf_counter()
-            mon.process(f)
-            times.append(time.perf_counter() - t0)
-    return float(np.median(times)) * 1e3
+def _paired_ms(make_monitor, layout, frames, nx_frames: int) -> tuple[float, float, float]:
+    """(igraph ms, networkx ms, speed-up) per frame. The monitor processes every frame; on the
+    last ``nx_frames`` (past any first-call costs) networkx does the same work on the same frame
+    right after it, so both see the same load of the shared machine, and the speed-up is the
+    median of the per-frame ratios. The igraph figure is the median over all frames (the median
+    shrugs off load spikes)."""
+    from monitor.network import make_edge_rule
+
+    mon = make_monitor()
+    rule = make_edge_rule("persistent")
+    ig_times, ratios, nx_times = [], [], []
+    for k, f in enumerate(frames):
+        t0 = time.perf_counter()
+        mon.process(f)
+        ig_times.append(time.perf_counter() - t0)
+        if k >= len(frames) - nx_frames:
+            nx_times.append(_networkx_frame(layout, f, rule))
+            ratios.append(nx_times[-1] / ig_times[-1])
+        else:
+            rule.edges(f.contacts)  # keep networkx's persistent rule in step
+    return float(np.median(ig_times)) * 1e3, float(np.median(nx_times)) * 1e3, float(np.median(ratios))
 
 
 def _networkx_same_work(n, edges) -> None:
@@ -66,26 +78,22 @@ def _networkx_same_work(n, edges) -> None:
     return hist, comps
 
 
-def _networkx_ms(scenario, frames, layout, reference: bool = False) -> float:
+def _networkx_frame(layout, frame, rule, reference: bool = False) -> float:
+    """Wall seconds for networkx to do the monitor's work on one frame: edge extraction (its own
+    ``rule`` object, fed the same frames in order, so the same edges), region masks, metrics."""
     from monitor.metrics import networkx_metrics
-    from monitor.network import make_edge_rule
 
     compute = networkx_metrics if reference else _networkx_same_work
-
-    rule = make_edge_rule("persistent")
-    times = []
-    for f in frames:
-        t0 = time.perf_counter()
-        edges = rule.edges(f.contacts)
-        masks = layout.masks(f.particles.x, f.particles.y)
-        for mask in masks:
-            sel = mask[edges[:, 0]] & mask[edges[:, 1]]
-            members = np.flatnonzero(mask)
-            local = np.full(len(mask), -1)
-            local[members] = np.arange(len(members))
-            compute(len(members), np.column_stack((local[edges[sel, 0]], local[edges[sel, 1]])))
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)) * 1e3
+    t0 = time.perf_counter()
+    edges = rule.edges(frame.contacts)
+    masks = layout.masks(frame.particles.x, frame.particles.y)
+    for mask in masks:
+        sel = mask[edges[:, 0]] & mask[edges[:, 1]]
+        members = np.flatnonzero(mask)
+        local = np.full(len(mask), -1)
+        local[members] = np.arange(len(members))
+        compute(len(members), np.column_stack((local[edges[sel, 0]], local[edges[sel, 1]])))
+    return time.perf_counter() - t0
 
 
 def speed(n_frames: int, nx_frames: int) -> dict:
@@ -101,24 +109,23 @@ def speed(n_frames: int, nx_frames: int) -> dict:
     only_ii = RegionLayout((five.regions[1],), "II")
     big = 1.0
     pile = RegionLayout((Region("pile", [[-big, -big], [big, -big], [big, big], [-big, big]]),), "pile")
-    out = {
-        "ms_per_frame_region_ii": _per_frame_ms(lambda: Monitor(s, regions=only_ii), frames),
-        "ms_per_frame_all_regions": _per_frame_ms(lambda: Monitor(s, regions=five), frames),
-        "ms_per_frame_pile": _per_frame_ms(lambda: Monitor(s, regions=pile, watch=[("pile", "avg_shortest_path")]),
-                                           frames[:max(3, len(frames) // 3)]),
+    runs = {
+        "region_ii": (lambda: Monitor(s, regions=only_ii), only_ii, frames, nx_frames),
+        "all_regions": (lambda: Monitor(s, regions=five), five, frames, nx_frames),
+        "pile": (lambda: Monitor(s, regions=pile, watch=[("pile", "avg_shortest_path")]), pile,
+                 frames[:max(3, len(frames) // 3)], max(1, nx_frames // 3)),
     }
-    nx_all = _networkx_ms(s, frames[:nx_frames], five)
-    nx_ii = _networkx_ms(s, frames[:nx_frames], only_ii)
-    nx_pile = _networkx_ms(s, frames[:max(1, nx_frames // 3)], pile)
-    nx_reference = _networkx_ms(s, frames[:1], five, reference=True)
+    out = {}
+    for name, (make, layout, fs, nx_n) in runs.items():
+        ig, nx, ratio = _paired_ms(make, layout, fs, nx_n)
+        out[f"ms_per_frame_{name}"] = ig
+        out[f"networkx_ms_per_frame_{name}"] = nx
+        out["speedup_vs_networkx" if name == "all_regions" else f"speedup_vs_networkx_{name}"] = ratio
+    from monitor.network import make_edge_rule
+
+    out["networkx_reference_ms_per_frame_all_regions"] = _networkx_frame(
+        five, frames[0], make_edge_rule("persistent"), reference=True) * 1e3
     out.update({
-        "networkx_reference_ms_per_frame_all_regions": nx_reference,
-        "networkx_ms_per_frame_all_regions": nx_all,
-        "networkx_ms_per_frame_region_ii": nx_ii,
-        "networkx_ms_per_frame_pile": nx_pile,
-        "speedup_vs_networkx": nx_all / out["ms_per_frame_all_regions"],
-        "speedup_vs_networkx_region_ii": nx_ii / out["ms_per_frame_region_ii"],
-        "speedup_vs_networkx_pile": nx_pile / out["ms_per_frame_pile"],
         "grains": int(len(frames[0].particles)),
         "contacts": int(len(frames[0].contacts)),
         "region_ii_grains": int(five.masks(frames[0].particles.x, frames[0].particles.y)[1].sum()),
