@@ -195,6 +195,8 @@ class CrackSurface:
     slide : float, m
         Median displacement of the face grains above the toe along the chord (down the slip
         surface), m.
+    time : float, s
+        When the crack first ran through: the break that linked the plate to the face.
     """
 
     angle_deg: float
@@ -202,25 +204,35 @@ class CrackSurface:
     toe: np.ndarray
     breaks: np.ndarray
     slide: float
+    time: float
 
 
-def _linked_groups(points: np.ndarray, link: float) -> np.ndarray:
-    """Group label per point: points closer than ``link`` (m) are in one group, (K,) int64."""
-    k = len(points)
-    label = np.full(k, -1, dtype=np.int64)
-    near = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2) < link
-    group = 0
-    for start in range(k):
-        if label[start] >= 0:
-            continue
-        label[start] = group
-        frontier = [start]
-        while frontier:
-            nxt = np.flatnonzero(near[frontier].any(axis=0) & (label < 0))
-            label[nxt] = group
-            frontier = nxt.tolist()
-        group += 1
-    return label
+def _first_through(points: np.ndarray, link: float, start: np.ndarray, end: np.ndarray):
+    """Add the points in order, linking each to the earlier ones closer than ``link`` (m); the
+    first moment one group holds a ``start`` point and an ``end`` point.
+
+    Returns ``(k, members)``: the index of the point that joined them and the indices of that
+    group then; or None when no group ever does.
+    """
+    parent = np.arange(len(points))
+
+    def root(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    has_start, has_end = start.copy(), end.copy()
+    for k in range(len(points)):
+        near = np.flatnonzero(np.hypot(*(points[:k] - points[k]).T) < link)
+        for r in {root(int(m)) for m in near}:
+            parent[r] = k
+            has_start[k] |= has_start[r]
+            has_end[k] |= has_end[r]
+        if has_start[k] and has_end[k]:
+            members = np.array([m for m in range(k + 1) if root(m) == k], dtype=np.int64)
+            return k, members
+    return None
 
 
 def crack_surface(breaks: Sequence[BondBreak], first: Frame, last: Frame, scenario, *,
@@ -229,19 +241,22 @@ def crack_surface(breaks: Sequence[BondBreak], first: Frame, last: Frame, scenar
 
     The paper's slip is a "sliding crack surface" from the plate to the slope face. Here the
     breaks of the whole run are linked into cracks (two breaks closer than ``link`` belong to
-    one crack; default three grain diameters: only about two of a grain's five or so contacts
-    are bonded, so a crack also runs through unbonded contacts, which leave no break, for a
+    one crack; default three grain diameters: a settled pile has about four bonds per grain of
+    six neighbours, so a crack also runs through unbonded gaps, which leave no break, for a
     grain or two); the slope slipped when one crack holds both a break under the plate (within
-    two grains of its footprint, in the top three grain layers) and one near the slope face
-    (within three grains of a surface grain beyond the plate's slope-side edge, below the top
-    three layers), and the face above where it comes out moved down along the crack by more than
+    two grains of its footprint, in the top three grain layers) and one at the slope face
+    (within 1.5 grains of a surface grain beyond the plate's slope-side edge, the break and the
+    grain below the top three layers), and the face above where it comes out moved down along the crack by more than
     ``min_slide`` (default a tenth of a grain: the soil outside the crack moves by microns). A
     bonded block can slide a millimetre along such a crack and jam, which a displacement
     threshold of a grain misses; a plate that only crushes the soil under it breaks bonds that
     do not reach the face, and a face that was only pushed up (heave) did not slide.
 
-    The angle is the chord from the plate's slope-side edge on the pile top to where the crack
-    comes out on the face (its lowest face break), as one reads it off a picture of the crack.
+    The crack is taken as it was when it first ran through (breaks added in time order), not
+    as it ends: once the slid mass breaks up on its way down the face its own breaks would
+    extend it along the face. The angle is the chord from the plate's slope-side edge on the
+    pile top to where the crack comes out on the face (its lowest face break then), as one
+    reads it off a picture of the crack.
 
     Parameters
     ----------
@@ -266,12 +281,13 @@ def crack_surface(breaks: Sequence[BondBreak], first: Frame, last: Frame, scenar
         return None
     fx, fy = p.x[face], p.y[face]
     d_face = np.min(np.hypot(pts[:, 0, None] - fx[None, :], pts[:, 1, None] - fy[None, :]), axis=1)
-    at_face = d_face <= 3.0 * grain
-    label = _linked_groups(pts, link)
-    through = np.intersect1d(label[under_plate], label[at_face])
-    if through.size == 0:
+    at_face = (d_face <= 1.5 * grain) & (pts[:, 1] < top - 3 * grain)
+    order = np.argsort([b.t for b in breaks], kind="stable")
+    found = _first_through(pts[order], link, under_plate[order], at_face[order])
+    if found is None:
         return None
-    members = np.flatnonzero(np.isin(label, through))
+    k, members = found
+    members = order[members]
     daylight = members[at_face[members]]
     toe = pts[daylight[np.argmin(pts[daylight, 1])]]
     edge = np.array([edge_x, top])
@@ -284,4 +300,5 @@ def crack_surface(breaks: Sequence[BondBreak], first: Frame, last: Frame, scenar
     slide = float(np.nanmedian(d[:, 0] * math.cos(a) - d[:, 1] * math.sin(a))) if above.size else 0.0
     if not slide > min_slide:
         return None
-    return CrackSurface(angle_deg=angle, edge=edge, toe=toe, breaks=members, slide=slide)
+    return CrackSurface(angle_deg=angle, edge=edge, toe=toe, breaks=np.sort(members), slide=slide,
+                        time=float(breaks[int(order[k])].t))

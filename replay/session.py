@@ -67,6 +67,9 @@ class ReplayResult:
             "lead_time_s": self.lead_time_s,
             "slip_angle_deg": None if self.slip is None else self.slip.angle_deg,
             "slide_mm": None if self.slip is None else self.slip.slide * 1e3,
+            "crack_time_s": None if self.slip is None else self.slip.time,
+            "alarm_minus_crack_s": (None if self.slip is None or s.alarm_time_s is None
+                                    else s.alarm_time_s - self.slip.time),
             "displacement_slip_angle_deg": (None if self.displacement_slip is None
                                             else self.displacement_slip.angle_deg),
             "bonds_broken": s.bonds_broken,

@@ -99,7 +99,8 @@ def score(result: ReplayResult | None, outcome: RunOutcome) -> dict[str, Any]:
     if result is not None:
         j = result.to_json()
         for key in ("alarm_time_s", "alarm_detected_time_s", "detection_delay_s", "e_peak_time_s",
-                    "e_peak_vy_m_s", "alarm_minus_peak_s", "lead_time_s", "slip_angle_deg", "bonds_broken",
+                    "e_peak_vy_m_s", "alarm_minus_peak_s", "lead_time_s", "slip_angle_deg", "slide_mm",
+                    "crack_time_s", "alarm_minus_crack_s", "displacement_slip_angle_deg", "bonds_broken",
                     "first_break_time_s", "break_burst_time_s", "alarm_minus_burst_s", "frames", "status"):
             row[key] = j[key]
     row["paper_slip_angle_deg"] = paper.get("slip_angle_deg")
@@ -228,7 +229,7 @@ def validate(scenario: str | Scenario = "paper", *, positions: Sequence[str] = (
 
 TABLE_COLUMNS = ("position", "x_mm", "seed", "alarm_time_s", "e_peak_time_s", "alarm_minus_peak_s",
                  "lead_time_s", "detection_delay_s", "break_burst_time_s", "alarm_minus_burst_s",
-                 "slip_angle_deg", "bonds_broken",
+                 "crack_time_s", "alarm_minus_crack_s", "slip_angle_deg", "slide_mm", "bonds_broken",
                  "paper_alarm_time_s", "paper_slip_angle_deg", "slip_angle_minus_paper_deg", "error")
 
 
@@ -245,14 +246,15 @@ def table_markdown(v: Validation) -> str:
     for r in v.rows:
         lines.append("| " + " | ".join(cell(r.get(c)) for c in TABLE_COLUMNS) + " |")
     lines += ["", "Over seeds (median and range):", "",
-              "| position | runs | alarms | slips | alarm - E peak (s) | lead time (s) | alarm - break burst (s) | slip angle (deg) | paper slip angle (deg) |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "| position | runs | alarms | slips | alarm - E peak (s) | lead time (s) | alarm - break burst (s) | alarm - crack through (s) | slip angle (deg) | paper slip angle (deg) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for pos in dict.fromkeys(r["position"] for r in v.rows):
         rs = [r for r in v.rows if r["position"] == pos]
         lines.append(f"| {pos} | {len(rs)} | {sum(r.get('alarm_time_s') is not None for r in rs)} | "
                      f"{sum(r.get('slip_angle_deg') is not None for r in rs)} | "
                      f"{_spread(rs, 'alarm_minus_peak_s')} | {_spread(rs, 'lead_time_s')} | "
-                     f"{_spread(rs, 'alarm_minus_burst_s')} | {_spread(rs, 'slip_angle_deg', '.1f')} | "
+                     f"{_spread(rs, 'alarm_minus_burst_s')} | {_spread(rs, 'alarm_minus_crack_s')} | "
+                     f"{_spread(rs, 'slip_angle_deg', '.1f')} | "
                      f"{cell(PAPER.get(pos, {}).get('slip_angle_deg'))} |")
     lines += ["", f"Checks (tolerance {v.tolerance:g} s): {'all passed' if v.passed else 'FAILED'}", ""]
     for c in v.checks:

@@ -119,14 +119,27 @@ def _crack_case(position, angle, reach=1.0, slide=0.003, gap=0.0):
     return s, breaks, first, _moved_frame(first, moved)
 
 
-@pytest.mark.parametrize("position, angle", [("A", 50.0), ("B", 40.0), ("C", 31.0)])
+@pytest.mark.parametrize("position, angle", [("A", 45.0), ("B", 40.0), ("C", 31.0)])
 def test_crack_surface_recovers_the_angle_of_a_crack_from_the_plate_to_the_face(position, angle):
+    # (A at 45 deg: a crack from A's plate at 50 deg or more would run within a grain of the
+    # 55 deg face all the way down)
     s, breaks, first, last = _crack_case(position, angle, gap=0.007)  # a 7 mm unbroken stretch
     crack = crack_surface(breaks, first, last, s)
     assert crack is not None
     assert crack.angle_deg == pytest.approx(angle, abs=3.0)
-    assert len(crack.breaks) == len(breaks)
     assert crack.slide == pytest.approx(0.003, rel=0.1)
+    # the crack as it first ran through: the breaks from the plate up to the face
+    assert crack.breaks.tolist() == list(range(len(crack.breaks))) and len(crack.breaks) > len(breaks) / 2
+
+
+def test_crack_surface_is_the_crack_when_it_first_ran_through():
+    # later breaks further down the face (the slid mass breaking up) do not move its toe
+    s, breaks, first, last = _crack_case("B", 40.0)
+    crack = crack_surface(breaks, first, last, s)
+    debris = [BondBreak(t=0.5, i=0, j=1, mode="tension", x=crack.toe[0] + 0.002 * k,
+                        y=crack.toe[1] - 0.002 * k * math.tan(math.radians(55))) for k in range(1, 15)]
+    later = crack_surface(breaks + debris, first, last, s)
+    assert later.toe.tolist() == crack.toe.tolist() and later.time == crack.time == 0.1
 
 
 def test_no_crack_surface_when_the_crack_stops_short_or_the_face_did_not_slide():
