@@ -123,7 +123,9 @@ def main() -> None:
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     xs = [float(x) for x in args.x_mm.split(",")]
-    cases = [series(o) for o in runs(seeds, xs, args.workers) if not o.error]
+    outcomes = runs(seeds, xs, args.workers)
+    errors = [f"x {o.scenario.plate.x * 1e3:.1f} mm seed {o.scenario.seed}: {o.error}" for o in outcomes if o.error]
+    cases = [series(o) for o in outcomes if not o.error]
     from monitor.detectors import JumpDetector
 
     default = JumpDetector()
@@ -135,11 +137,13 @@ def main() -> None:
                  "default_alarm_onset_s": onset(c["t"], c["v"])} for c in cases]
     out = {"runs": runs_out, "defaults": score(cases, **defaults), "grid": table,
            "failed": sum(c["truth"] == "failed" for c in cases), "quiet": sum(c["truth"] == "quiet" for c in cases),
-           "crushed": sum(c["truth"] == "crushed" for c in cases)}
+           "crushed": sum(c["truth"] == "crushed" for c in cases), "errors": errors}
     if args.json:
         print(json.dumps(out))
         return
     print(f"{len(cases)} runs: {out['failed']} failed, {out['quiet']} quiet, {out['crushed']} crushed only")
+    for e in errors:
+        print(f"  not scored: {e}")
     for r in runs_out:
         f = lambda v: "-" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v))
         print(f"  x {r['x_mm']:>6s} seed {r['seed']}: {r['truth']:8s} burst {f(r['burst_s'])} "
