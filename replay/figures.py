@@ -18,6 +18,23 @@ MM = 1e3  # m -> mm, for axes only
 
 #: One colour per plate position, reused in every figure so A-D read the same everywhere.
 POSITION_COLOURS = {"A": "tab:red", "B": "tab:blue", "C": "tab:green", "D": "tab:gray"}
+#: Colours for plate positions given as x (between or beyond A-D), none of A-D's.
+_OTHER_COLOURS = ("tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+
+
+def position_colours(labels: Sequence[str]) -> dict[str, str]:
+    """A colour per plate-position label: A-D their own, the others from a palette of
+    colours A-D do not use, in the order given (cycling after six)."""
+    out, k = {}, 0
+    for label in labels:
+        if label in out:
+            continue
+        if label in POSITION_COLOURS:
+            out[label] = POSITION_COLOURS[label]
+        else:
+            out[label] = _OTHER_COLOURS[k % len(_OTHER_COLOURS)]
+            k += 1
+    return out
 
 
 def _ax(ax=None):

@@ -135,7 +135,7 @@ def comparison_figures(results: Sequence[ReplayResult], folder: str | Path) -> l
     folder = Path(folder)
     files: list[Path] = []
     label = {id(r): (r.scenario.plate.position or f"{r.scenario.plate.x * 1e3:.1f} mm") for r in results}
-    colours = {label[id(r)]: figures.POSITION_COLOURS.get(label[id(r)]) for r in results}
+    colours = figures.position_colours([label[id(r)] for r in results])
 
     from .response import e_probe_series
 

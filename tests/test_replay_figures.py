@@ -40,3 +40,9 @@ def test_metric_timing_network_field_and_breaks_draw():
     heights = [r.get_height() for r in ax.patches]
     assert sum(heights) == 2
     plt.close("all")
+
+
+def test_positions_between_the_named_ones_get_colours_of_their_own():
+    colours = figures.position_colours(["A", "-57.5 mm", "B", "-67.5 mm", "C", "-77.5 mm", "D"])
+    assert colours["A"] == figures.POSITION_COLOURS["A"] and colours["D"] == figures.POSITION_COLOURS["D"]
+    assert len(set(colours.values())) == 7
