@@ -290,6 +290,21 @@ def crack_surface(breaks: Sequence[BondBreak], first: Frame, last: Frame, scenar
     members = order[members]
     daylight = members[at_face[members]]
     toe = pts[daylight[np.argmin(pts[daylight, 1])]]
+    # The first crack through can run inside the block that then slides on a deeper one: the
+    # slip surface is where the soil on one side moved and on the other did not. Of the breaks
+    # linked to that crack by the end of the run, those with one grain moved and one not mark
+    # it (the slid mass breaking up has both moved); the lowest of them at the face is the toe.
+    moved = np.nan_to_num(np.linalg.norm(displacement(first, last), axis=1), nan=0.0) > min_slide
+    ij = np.array([[b.i, b.j] for b in breaks], dtype=np.int64)
+    known = (ij >= 0).all(axis=1) & (ij < len(moved)).all(axis=1)
+    boundary = np.zeros(len(breaks), dtype=bool)
+    boundary[known] = moved[ij[known, 0]] != moved[ij[known, 1]]
+    final = _link_all(pts, link)
+    surface = np.flatnonzero((final == final[members[0]]) & boundary)
+    exits = surface[at_face[surface]]
+    if exits.size:
+        toe = pts[exits[np.argmin(pts[exits, 1])]]
+        members = np.union1d(members, surface)
     edge = np.array([edge_x, top])
     angle = math.degrees(math.atan2(edge[1] - toe[1], toe[0] - edge[0]))
     # how far the face above the toe moved along the chord, down the slip surface; the median,
@@ -302,3 +317,19 @@ def crack_surface(breaks: Sequence[BondBreak], first: Frame, last: Frame, scenar
         return None
     return CrackSurface(angle_deg=angle, edge=edge, toe=toe, breaks=np.sort(members), slide=slide,
                         time=float(breaks[int(order[k])].t))
+
+
+def _link_all(points: np.ndarray, link: float) -> np.ndarray:
+    """Group label per point once all are linked (points closer than ``link`` share one)."""
+    parent = np.arange(len(points))
+
+    def root(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for k in range(len(points)):
+        for m in np.flatnonzero(np.hypot(*(points[:k] - points[k]).T) < link):
+            parent[root(int(m))] = root(k)
+    return np.array([root(k) for k in range(len(points))], dtype=np.int64)

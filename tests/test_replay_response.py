@@ -152,3 +152,26 @@ def test_no_crack_surface_when_the_crack_stops_short_or_the_face_did_not_slide()
     s, breaks, first, last = _crack_case("B", 40.0, slide=-0.003)
     assert crack_surface(breaks, first, last, s) is None  # pushed up the slope: heave
     assert crack_surface([], first, last, s) is None
+
+
+def test_crack_surface_follows_the_boundary_of_the_slid_block_not_a_crack_inside_it():
+    # first a shallow crack at 25 deg runs through inside the block (both grains of each broken
+    # bond move), then the block slides on a deeper crack at 40 deg (one grain of each bond moves)
+    s, deep, first, last = _crack_case("B", 40.0)
+    pos = np.column_stack([first.particles.x, first.particles.y])
+    edge_x = s.plate.x + s.plate.width / 2
+    above = pos[:, 1] > s.pile_top_y - (pos[:, 0] - edge_x) * math.tan(math.radians(40.0))
+
+    def nearest(q, side):
+        d = np.hypot(*(pos - q).T)
+        d[above != side] = np.inf
+        return int(np.argmin(d))
+
+    _, shallow, _, _ = _crack_case("B", 25.0)
+    internal = [BondBreak(t=0.1, i=nearest((b.x, b.y), True), j=nearest((b.x + 0.003, b.y), True),
+                          mode="shear", x=b.x, y=b.y) for b in shallow]
+    boundary = [BondBreak(t=0.2, i=nearest((b.x, b.y), True), j=nearest((b.x, b.y), False),
+                          mode="shear", x=b.x, y=b.y) for b in deep]
+    crack = crack_surface(internal + boundary, first, last, s)
+    assert crack.time == 0.1  # it first ran through inside the block...
+    assert crack.angle_deg == pytest.approx(40.0, abs=3.0)  # ...but the block slid on the deep one
