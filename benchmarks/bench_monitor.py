@@ -16,8 +16,8 @@ so this is the latency an alarm on that frame would have); the actual alarm's ow
 is reported too.
 
 networkx is timed doing the same work (one breadth-first search per node, distances binned,
-clustering) on the same frames, each right after the monitor processed it, so that both see the
-same load; the speed-up is the median of the per-frame ratios. The test suite's independent
+clustering) on the same frames in the same run; the speed-up is the ratio of the median
+per-frame times. The test suite's independent
 reference (``monitor.metrics.networkx_metrics``, three all-pairs passes) is timed too, for
 information.
 
@@ -39,26 +39,28 @@ import numpy as np
 
 
 def _paired_ms(make_monitor, layout, frames, nx_frames: int) -> tuple[float, float, float]:
-    """(igraph ms, networkx ms, speed-up) per frame. The monitor processes every frame; on the
-    last ``nx_frames`` (past any first-call costs) networkx does the same work on the same frame
-    right after it, so both see the same load of the shared machine, and the speed-up is the
-    median of the per-frame ratios. The igraph figure is the median over all frames (the median
-    shrugs off load spikes)."""
+    """(igraph ms, networkx ms, speed-up) per frame: the monitor processes every frame, then
+    networkx does the same work on the last ``nx_frames`` of them (its own edge rule fed every
+    frame in order, so the same edges). Medians over frames shrug off load spikes; the
+    speed-up is the ratio of the medians. (Interleaving the two frame by frame was tried: the
+    networkx work in between evicts igraph's caches and slows it by ~25 %.)"""
     from monitor.network import make_edge_rule
 
     mon = make_monitor()
-    rule = make_edge_rule("persistent")
-    ig_times, ratios, nx_times = [], [], []
-    for k, f in enumerate(frames):
+    ig_times = []
+    for f in frames:
         t0 = time.perf_counter()
         mon.process(f)
         ig_times.append(time.perf_counter() - t0)
+    rule = make_edge_rule("persistent")
+    nx_times = []
+    for k, f in enumerate(frames):
         if k >= len(frames) - nx_frames:
             nx_times.append(_networkx_frame(layout, f, rule))
-            ratios.append(nx_times[-1] / ig_times[-1])
         else:
             rule.edges(f.contacts)  # keep networkx's persistent rule in step
-    return float(np.median(ig_times)) * 1e3, float(np.median(nx_times)) * 1e3, float(np.median(ratios))
+    ig, nx = float(np.median(ig_times)) * 1e3, float(np.median(nx_times)) * 1e3
+    return ig, nx, nx / ig
 
 
 def _networkx_same_work(n, edges) -> None:
@@ -110,7 +112,8 @@ def speed(n_frames: int, nx_frames: int) -> dict:
     big = 1.0
     pile = RegionLayout((Region("pile", [[-big, -big], [big, -big], [big, big], [-big, big]]),), "pile")
     runs = {
-        "region_ii": (lambda: Monitor(s, regions=only_ii), only_ii, frames, nx_frames),
+        # networkx on region II is cheap enough to pair on every frame
+        "region_ii": (lambda: Monitor(s, regions=only_ii), only_ii, frames, len(frames)),
         "all_regions": (lambda: Monitor(s, regions=five), five, frames, nx_frames),
         "pile": (lambda: Monitor(s, regions=pile, watch=[("pile", "avg_shortest_path")]), pile,
                  frames[:max(3, len(frames) // 3)], max(1, nx_frames // 3)),
