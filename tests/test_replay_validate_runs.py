@@ -10,6 +10,10 @@ def test_quick_validation_alarms_near_the_crest_and_stays_quiet_at_rest(tmp_path
     rows = {r["position"]: r for r in v.rows}
     assert rows["A"]["error"] is None and rows["A"]["alarm_time_s"] is not None
     assert rows[REST]["alarm_time_s"] is None
+    # the slope slid, and the alarm marks the crack running through to the face (the
+    # validation's finding, docs/validation.md), not the later E peak
+    assert rows["A"]["slip_angle_deg"] is not None
+    assert abs(rows["A"]["alarm_minus_crack_s"]) <= 0.010 < -rows["A"]["alarm_minus_peak_s"]
     names = {c.name for c in v.checks}
     assert "pile at rest does not alarm" in names and "A alarms near its E peak" in names
     files = write_report(v, tmp_path / "report")
