@@ -32,8 +32,8 @@ def _cli_errors(*errors: type[BaseException]):
               show_default=True, help="Folder for the log, the metrics table and the figure.")
 @click.option("--scenario", default="quick", show_default=True, metavar="quick|paper|FILE",
               help="Scenario to run (the reduced `quick` pile keeps the demo to about a minute).")
-@click.option("--plate", "position", default=None, metavar="A|B|C|D|X_MM",
-              help="Plate position (default: the scenario's; A for quick, where B only squeezes the crest).")
+@click.option("--plate", "position", default="B", show_default=True, metavar="A|B|C|D|X_MM",
+              help="Plate position (B is the paper's showcase).")
 @click.option("--seed", type=int, default=None, help="Packing seed (default: the scenario's).")
 @click.option("--every", type=click.IntRange(min=1), default=None,
               help="Print zone II metrics every N frames (default: about 25 lines a run).")

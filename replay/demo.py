@@ -45,7 +45,7 @@ def sim_command(scenario: str, position: str, seed: int | None, out: Path,
     return cmd + list(extra)
 
 
-def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick", position: str | None = None,
+def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick", position: str | None = "B",
              seed: int | None = None, every: int | None = None, cache_dir: Path | None = None,
              echo: Callable[[str], None] = print, stream=None) -> DemoResult:
     """Run the demo (see the module docstring) and return where its outputs are.
@@ -53,9 +53,11 @@ def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick",
     Parameters
     ----------
     folder : output folder (created); holds ``run.mcap``, ``metrics.parquet``, ``demo.png/.svg``
-    scenario, position, seed : the run; by default the built-in ``quick`` scenario at its own
-        plate position, A: in that reduced pile a plate at B only squeezes the crest
-        (docs/calibration.md), so the paper's showcase B would show no slip
+    scenario, position, seed : the run; by default the built-in ``quick`` scenario at B, the
+        paper's showcase: in its seed-1 pile the block beyond the plate slides 6.8 mm along a
+        44 deg crack, the alarm comes 1 ms after the crack runs through to the face (0.026 s)
+        and the E peak at 0.084 s (at B the quick pile slid in 5 packings of 5). None = the
+        scenario's own position
     every : print the zone II metrics every this many frames (default: about 25 lines a run)
     """
     from sim.packing import load_or_build_pile
