@@ -6,7 +6,8 @@ from replay.validate import REST, validate, write_report
 
 
 def test_quick_validation_alarms_near_the_crest_and_stays_quiet_at_rest(tmp_path, pile_cache, quick_pile):
-    v = validate("quick", positions=["A"], seeds=[1], runs_dir=tmp_path / "runs", cache_dir=pile_cache)
+    # A, nearest the crest, and x = -45 mm, the farthest a 10 mm plate fits in quick's box
+    v = validate("quick", positions=["A", "-45"], seeds=[1], runs_dir=tmp_path / "runs", cache_dir=pile_cache)
     rows = {r["position"]: r for r in v.rows}
     assert rows["A"]["error"] is None and rows["A"]["alarm_time_s"] is not None
     assert rows[REST]["alarm_time_s"] is None
@@ -14,6 +15,10 @@ def test_quick_validation_alarms_near_the_crest_and_stays_quiet_at_rest(tmp_path
     # validation's finding, docs/validation.md), not the later E peak
     assert rows["A"]["slip_angle_deg"] is not None
     assert abs(rows["A"]["alarm_minus_crack_s"]) <= 0.010 < -rows["A"]["alarm_minus_peak_s"]
+    # far from the crest the plate breaks bonds under itself, no crack reaches the face: no alarm
+    far = rows["-45.0"]
+    assert far["error"] is None and far["bonds_broken"] > 0
+    assert far["slip_angle_deg"] is None and far["alarm_time_s"] is None
     names = {c.name for c in v.checks}
     assert "pile at rest does not alarm" in names and "A alarms near its E peak" in names
     files = write_report(v, tmp_path / "report")
