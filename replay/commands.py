@@ -125,7 +125,8 @@ def _seeds(text: str) -> list[int]:
 @click.command()
 @click.option("--scenario", default="paper", show_default=True, metavar="paper|quick|FILE")
 @click.option("--positions", default="A,B,C,D", show_default=True,
-              help="Plate positions: names A-D and/or plate centre x in mm, comma-separated.")
+              help="Plate positions: names A-D and/or plate centre x in mm, comma-separated (an x "
+                   "between A and C is held to A-C's claims, one beyond D to D's).")
 @click.option("--seeds", default="1", show_default=True, help="Packing seeds, comma-separated.")
 @click.option("--tolerance", type=float, default=0.01, show_default=True,
               help="How close the alarm onset must be to the E peak, s (paper: 0.01 s).")
