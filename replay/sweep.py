@@ -12,7 +12,8 @@ A sweep spec is TOML::
 
 Each run is simulated (or its log reused), monitored, and summarised into one row of
 ``sweep.parquet`` in the output folder (the parameters, then alarm time, E peak time, lead
-time, slip angle, bonds broken, or the run's error). The table is rewritten after every run,
+time, bond-break burst, when the crack ran through and the alarm minus that, slip angle and
+how far the face slid, bonds broken, or the run's error). The table is rewritten after every run,
 so an interrupted sweep continues where it stopped: rows already there are not run again. A
 failed run is recorded with its error and does not stop the others. The task a worker runs is
 :func:`sweep_task`, the same function for the local pool and for Dask.
@@ -33,7 +34,8 @@ from sim.scenario import ScenarioError, read_toml, scenario_from_toml, scenario_
 
 #: Summary columns of a sweep row, after the parameters.
 RESULT_COLUMNS = ("run_key", "alarm_time_s", "alarm_detected_time_s", "e_peak_time_s", "e_peak_vy_m_s",
-                  "alarm_minus_peak_s", "lead_time_s", "slip_angle_deg", "bonds_broken", "frames", "error")
+                  "alarm_minus_peak_s", "lead_time_s", "break_burst_time_s", "crack_time_s",
+                  "alarm_minus_crack_s", "slip_angle_deg", "slide_mm", "bonds_broken", "frames", "error")
 
 
 class SweepError(ValueError):
