@@ -184,6 +184,8 @@ _scheduler_option = click.option("--scheduler", default=None, metavar="ADDRESS",
 @click.option("--k-min", type=float, default=1.0, show_default=True, help="Lower end of the k search.")
 @click.option("--k-max", type=float, default=1.5, show_default=True, help="Upper end of the k search.")
 @click.option("--tolerance", type=float, default=0.005, show_default=True, help="Bisection stops at this k bracket.")
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Simulated seconds per run (default: the scenario's); longer lets debris settle.")
 @click.option("--velocity-threshold", type=float, default=1.0, show_default=True,
               help="Failed when the E probe's mean speed at the end of the run exceeds this, mm/s.")
 @_workers_option
@@ -193,7 +195,7 @@ _scheduler_option = click.option("--scheduler", default=None, metavar="ADDRESS",
 @click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write the run table (Parquet) and the E speed figure here.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
-def srm(scenario, positions, k_min, k_max, tolerance, velocity_threshold, workers, scheduler, runs_dir,
+def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_threshold, workers, scheduler, runs_dir,
         report_dir, as_json):
     """Strength-reduction safety factor F_s for each plate position (paper section 4.2).
 
@@ -210,8 +212,8 @@ def srm(scenario, positions, k_min, k_max, tolerance, velocity_threshold, worker
 
     with _cli_errors(ScenarioError, RuntimeError):
         result = run_srm(scenario, positions=_positions(positions), k_min=k_min, k_max=k_max, tolerance=tolerance,
-                         velocity_threshold=velocity_threshold * 1e-3, workers=workers, scheduler=scheduler,
-                         runs_dir=runs_dir, on_run=on_run)
+                         velocity_threshold=velocity_threshold * 1e-3, duration=duration, workers=workers,
+                         scheduler=scheduler, runs_dir=runs_dir, on_run=on_run)
         if report_dir is not None:
             import pyarrow as pa
             import pyarrow.parquet as pq

@@ -176,8 +176,8 @@ def _diff(a, b):
 
 def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", "B", "C"),
         k_min: float = 1.0, k_max: float = 1.5, tolerance: float = 0.005,
-        velocity_threshold: float = 1e-3, window: float | None = None, workers: int | None = 1,
-        scheduler: str | None = None, runs_dir=None, cache_dir=None,
+        velocity_threshold: float = 1e-3, window: float | None = None, duration: float | None = None,
+        workers: int | None = 1, scheduler: str | None = None, runs_dir=None, cache_dir=None,
         on_run: Callable[[RunOutcome], None] | None = None) -> SrmResult:
     """Find the critical strength-reduction factor for each position by bisection.
 
@@ -185,6 +185,9 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
     ----------
     velocity_threshold : m/s; a run failed when the E probe's mean speed over the last
         ``window`` seconds (default 5% of the run) is above this
+    duration : s; simulated time of each run (default the scenario's). Longer runs give
+        debris of a slid crest time to come to rest after the plate stops, so that what is
+        still moving at the end is the slope, not rolling grains (docs/validation.md)
     workers, scheduler : where runs go (:func:`replay.execute.executor`)
     """
     from sim.packing import load_or_build_pile
@@ -192,6 +195,7 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
     from .execute import executor
 
     base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    base = base.with_overrides(duration=duration)
     if not velocity_threshold > 0:
         raise ValueError(f"velocity_threshold must be > 0 m/s, got {velocity_threshold!r}")
     window = window if window is not None else 0.05 * base.run.duration

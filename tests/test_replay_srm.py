@@ -62,3 +62,15 @@ def test_overall_fs_is_the_smallest_and_says_when_unbracketed():
     assert SrmResult({"A": search(0.5), "B": search(1.3)}, [], 1e-3).fs is None
     assert SrmResult({"A": search(0.5), "B": search(1.3)}, [], 1e-3).fs_bound == "< 1"
     assert SrmResult({"B": search(None)}, [], 1e-3).fs_bound == ">= 1.5"
+
+
+def test_srm_runs_for_the_duration_asked(tmp_path, pile_cache, quick_pile):
+    from sim.log import open_log
+    from replay.srm import srm
+
+    result = srm("quick", positions=["A"], k_min=1.0, k_max=1.5, tolerance=0.5, duration=0.03,
+                 runs_dir=tmp_path / "runs", cache_dir=pile_cache)
+    assert result.rows and result.rows[0]["k"] == 1.0
+    for r in result.rows:
+        with open_log(r["log"]) as log:
+            assert log.t_end == pytest.approx(0.03)
