@@ -37,22 +37,17 @@ import numpy as np
 GRID = {"threshold": (4.0, 6.0, 8.0), "hold": (2, 3, 5), "warmup": (5, 10), "min_relative_scale": (0.005, 0.01, 0.02)}
 
 
-def runs(seeds, xs_mm, workers, rest=True):
+def runs(seeds, xs_mm, workers):
     from replay.execute import executor
     from replay.runs import ensure_runs
+    from replay.validate import REST, position_scenarios
     from sim.packing import load_or_build_pile
     from sim.scenario import load_scenario
 
     base = load_scenario("quick")
-    scenarios = []
-    for seed in seeds:
+    for seed in seeds:  # pack each pile once, before any parallel run needs it
         load_or_build_pile(base.with_overrides(seed=seed))
-        for x in xs_mm:
-            scenarios.append(base.with_overrides(seed=seed, plate_position=f"{x}"))
-        if rest:
-            s = base.with_overrides(seed=seed)
-            from dataclasses import replace
-            scenarios.append(replace(s, plate=replace(s.plate, speed=0.0, position="rest")))
+    scenarios = position_scenarios(base, [f"{x}" for x in xs_mm] + [REST], seeds)
     with executor(workers, None) as pool:
         return ensure_runs(scenarios, pool=pool)
 

@@ -172,9 +172,8 @@ def slip_surface(first: Frame, last: Frame, scenario, *, min_displacement: float
     if candidates.size == 0:
         return None
     k = candidates[np.argmin(p.y[candidates])]
-    edge = np.array([edge_x, scenario.pile_top_y])
     toe = np.array([p.x[k], p.y[k]])
-    angle = math.degrees(math.atan2(edge[1] - toe[1], toe[0] - edge[0]))
+    edge, angle = _chord(edge_x, scenario.pile_top_y, toe)
     return SlipSurface(angle_deg=angle, edge=edge, toe=toe, crest_drop=crest_drop, sliding=sliding)
 
 
@@ -207,12 +206,13 @@ class CrackSurface:
     time: float
 
 
-def _first_through(points: np.ndarray, link: float, start: np.ndarray, end: np.ndarray):
-    """Add the points in order, linking each to the earlier ones closer than ``link`` (m); the
-    first moment one group holds a ``start`` point and an ``end`` point.
+def _link_cracks(points: np.ndarray, link: float, start: np.ndarray, end: np.ndarray):
+    """Add the points in order, linking each to the earlier ones closer than ``link`` (m).
 
-    Returns ``(k, members)``: the index of the point that joined them and the indices of that
-    group then; or None when no group ever does.
+    Returns ``(first, label)``: ``first`` is ``(k, members)`` at the first moment one group
+    holds a ``start`` point and an ``end`` point (``k`` the point that joined them, ``members``
+    that group's indices then), or None when no group ever does; ``label`` is each point's
+    group once all are linked, (K,) int64.
     """
     parent = np.arange(len(points))
 
@@ -223,16 +223,23 @@ def _first_through(points: np.ndarray, link: float, start: np.ndarray, end: np.n
         return a
 
     has_start, has_end = start.copy(), end.copy()
+    first = None
     for k in range(len(points)):
         near = np.flatnonzero(np.hypot(*(points[:k] - points[k]).T) < link)
         for r in {root(int(m)) for m in near}:
             parent[r] = k
             has_start[k] |= has_start[r]
             has_end[k] |= has_end[r]
-        if has_start[k] and has_end[k]:
-            members = np.array([m for m in range(k + 1) if root(m) == k], dtype=np.int64)
-            return k, members
-    return None
+        if first is None and has_start[k] and has_end[k]:
+            first = k, np.array([m for m in range(k + 1) if root(m) == k], dtype=np.int64)
+    return first, np.array([root(k) for k in range(len(points))], dtype=np.int64)
+
+
+def _chord(edge_x: float, top: float, toe: np.ndarray) -> tuple[np.ndarray, float]:
+    """The slip chord from the plate's slope-side edge on the pile top to ``toe``: (edge, angle
+    to the horizontal in degrees)."""
+    edge = np.array([edge_x, top])
+    return edge, math.degrees(math.atan2(edge[1] - toe[1], toe[0] - edge[0]))
 
 
 def crack_surface(breaks: Sequence[BondBreak], first: Frame, last: Frame, scenario, *,
@@ -246,8 +253,9 @@ def crack_surface(breaks: Sequence[BondBreak], first: Frame, last: Frame, scenar
     grain or two); the slope slipped when one crack holds both a break under the plate (within
     two grains of its footprint, in the top three grain layers) and one at the slope face
     (within 1.5 grains of a surface grain beyond the plate's slope-side edge, the break and the
-    grain below the top three layers), and the face above where it comes out moved down along the crack by more than
-    ``min_slide`` (default a tenth of a grain: the soil outside the crack moves by microns). A
+    grain below the top three layers), and the face above where it comes out moved down along
+    the crack by more than ``min_slide`` (default a tenth of a grain: the soil outside the crack
+    moves by microns). A
     bonded block can slide a millimetre along such a crack and jam, which a displacement
     threshold of a grain misses; a plate that only crushes the soil under it breaks bonds that
     do not reach the face, and a face that was only pushed up (heave) did not slide.
@@ -283,53 +291,37 @@ def crack_surface(breaks: Sequence[BondBreak], first: Frame, last: Frame, scenar
     d_face = np.min(np.hypot(pts[:, 0, None] - fx[None, :], pts[:, 1, None] - fy[None, :]), axis=1)
     at_face = (d_face <= 1.5 * grain) & (pts[:, 1] < top - 3 * grain)
     order = np.argsort([b.t for b in breaks], kind="stable")
-    found = _first_through(pts[order], link, under_plate[order], at_face[order])
+    found, final = _link_cracks(pts[order], link, under_plate[order], at_face[order])
     if found is None:
         return None
     k, members = found
     members = order[members]
+    final[order] = final.copy()  # back to the breaks' own order
     daylight = members[at_face[members]]
     toe = pts[daylight[np.argmin(pts[daylight, 1])]]
     # The first crack through can run inside the block that then slides on a deeper one: the
     # slip surface is where the soil on one side moved and on the other did not. Of the breaks
     # linked to that crack by the end of the run, those with one grain moved and one not mark
     # it (the slid mass breaking up has both moved); the lowest of them at the face is the toe.
-    moved = np.nan_to_num(np.linalg.norm(displacement(first, last), axis=1), nan=0.0) > min_slide
+    d = displacement(first, last)
+    moved = np.nan_to_num(np.linalg.norm(d, axis=1), nan=0.0) > min_slide
     ij = np.array([[b.i, b.j] for b in breaks], dtype=np.int64)
     known = (ij >= 0).all(axis=1) & (ij < len(moved)).all(axis=1)
     boundary = np.zeros(len(breaks), dtype=bool)
     boundary[known] = moved[ij[known, 0]] != moved[ij[known, 1]]
-    final = _link_all(pts, link)
     surface = np.flatnonzero((final == final[members[0]]) & boundary)
     exits = surface[at_face[surface]]
     if exits.size:
         toe = pts[exits[np.argmin(pts[exits, 1])]]
         members = np.union1d(members, surface)
-    edge = np.array([edge_x, top])
-    angle = math.degrees(math.atan2(edge[1] - toe[1], toe[0] - edge[0]))
+    edge, angle = _chord(edge_x, top, toe)
     # how far the face above the toe moved along the chord, down the slip surface; the median,
     # as the face grains right at the toe may lie just below the crack
     above = np.flatnonzero(face & (p.y > toe[1]))
     a = math.radians(angle)
-    d = displacement(first, last)[p.id[above]]
+    d = d[p.id[above]]
     slide = float(np.nanmedian(d[:, 0] * math.cos(a) - d[:, 1] * math.sin(a))) if above.size else 0.0
     if not slide > min_slide:
         return None
     return CrackSurface(angle_deg=angle, edge=edge, toe=toe, breaks=np.sort(members), slide=slide,
                         time=float(breaks[int(order[k])].t))
-
-
-def _link_all(points: np.ndarray, link: float) -> np.ndarray:
-    """Group label per point once all are linked (points closer than ``link`` share one)."""
-    parent = np.arange(len(points))
-
-    def root(a: int) -> int:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    for k in range(len(points)):
-        for m in np.flatnonzero(np.hypot(*(points[:k] - points[k]).T) < link):
-            parent[root(int(m))] = root(k)
-    return np.array([root(k) for k in range(len(points))], dtype=np.int64)

@@ -13,8 +13,8 @@ A sweep spec is TOML::
 Each run is simulated (or its log reused), monitored, and summarised into one row of
 ``sweep.parquet`` in the output folder (the parameters, then alarm time, E peak time, lead
 time, bond-break burst, when the crack ran through and the alarm minus that, slip angle and
-how far the face slid, bonds broken, or the run's error). The table is rewritten after every run,
-so an interrupted sweep continues where it stopped: rows already there are not run again. A
+how far the face slid, bonds broken, or the run's error). The table is rewritten after every
+run, so an interrupted sweep continues where it stopped: rows already there are not run again. A
 failed run is recorded with its error and does not stop the others. The task a worker runs is
 :func:`sweep_task`, the same function for the local pool and for Dask.
 """

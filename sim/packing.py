@@ -141,8 +141,9 @@ def drop_lattice(scenario: Scenario, rng: np.random.Generator, y_start: float,
     """Loose starting positions of one batch of rain: a jittered square lattice.
 
     Rows start at ``y_start`` and go up to ``RAIN_TOP`` box heights above the floor (the box is
-    open at the top and its walls are unbounded upwards, so rain may start above it); the lattice spacing is ``DROP_SPACING`` diameters and each grain is shifted at random
-    by up to half the free space, so no two grains touch. The fall and small random velocities
+    open at the top and its walls are unbounded upwards, so rain may start above it); the
+    lattice spacing is ``DROP_SPACING`` diameters and each grain is shifted at random by up to
+    half the free space, so no two grains touch. The fall and small random velocities
     (set by the caller) break the lattice order. At most ``n_max`` grains, lowest rows first.
 
     Parameters
