@@ -39,6 +39,7 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
     stream on stdin. Ends with a summary: the alarm time beside the E velocity peak time.
     """
     from sim.log import LogFormatError
+    from sim.outputs import refuse_overwriting_inputs
 
     from .detectors import JumpDetector
     from .network import make_edge_rule
@@ -53,6 +54,7 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
         click.echo(f"warning: {message}", err=True)
 
     try:
+        refuse_overwriting_inputs([metrics_out, mcap_out], [log, regions_file])
         rule = make_edge_rule(edge_rule)
         layout = load_regions(regions_file) if regions_file else None
         with warnings.catch_warnings():
@@ -74,8 +76,20 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
         raise click.ClickException(str(exc)) from None
     except FileNotFoundError as exc:
         name = exc.filename or log
-        raise click.ClickException(f"{name}: no such log file") from None
-    except BrokenPipeError:  # pragma: no cover - e.g. `| head`
+        what = "no such log file" if str(name) == log else (exc.strerror or "no such file or folder")
+        raise click.ClickException(f"{name}: {what}") from None
+    except BrokenPipeError:  # e.g. `| head`: the reader has what it wanted
+        _quiet_stdout()
         sys.exit(0)
     except OSError as exc:
         raise click.ClickException(f"{exc.filename or log}: {exc.strerror or exc}") from None
+
+
+def _quiet_stdout() -> None:
+    """After a broken pipe: point stdout at /dev/null so the exit flush cannot fail again."""
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass

@@ -405,9 +405,12 @@ class ParquetSink:
     def close(self) -> None:
         import pyarrow.parquet as pq
 
+        from sim.outputs import atomic_output
+
         table = metrics_table(self.rows)
         table = table.replace_schema_metadata({"slopewatch.monitor": json.dumps(self.meta)})
-        pq.write_table(table, self.path)
+        with atomic_output(self.path) as tmp:  # a failed write leaves no half table
+            pq.write_table(table, tmp)
 
 
 def metrics_table(rows: list[dict[str, Any]]):
@@ -585,10 +588,11 @@ def open_records(source: str, follow: bool = False, stdin: IO[bytes] | None = No
         reader = follow_log(source, stall_timeout=stall_timeout, wait_timeout=wait_timeout)
     else:
         log = open_log(source)
-        return log.records(), Scenario.from_dict(log.scenario)
+        return log.records(), Scenario.from_dict(log.scenario, f"{source}: the log's scenario")
     # followers and streams know the scenario once the first record is out
     first = next(reader, None)
+    name = "<stdin>" if source == "-" else source
     if first is None:
-        scenario = Scenario.from_dict(getattr(reader, "scenario", {}) or {})
-        return iter(()), scenario
-    return itertools.chain([first], reader), Scenario.from_dict(reader.scenario)
+        scenario = getattr(reader, "scenario", None)
+        return iter(()), (Scenario() if not scenario else Scenario.from_dict(scenario, f"{name}: the log's scenario"))
+    return itertools.chain([first], reader), Scenario.from_dict(reader.scenario, f"{name}: the log's scenario")

@@ -43,6 +43,7 @@ Examples
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -57,6 +58,50 @@ class RegionError(ValueError):
     """A region file or value is invalid; the message names the file and the entry."""
 
 
+class RegionWarning(UserWarning):
+    """A region holds no grain (drawn outside the pile or the box): its metrics stay empty."""
+
+
+def polygon_area(poly: np.ndarray) -> float:
+    """Signed area of a polygon ``(K, 2)`` by the shoelace formula (> 0 counter-clockwise)."""
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _orient(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> float:
+    return float((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
+
+
+def _on_segment(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> bool:
+    """r (collinear with p-q) lies within the segment's bounding box."""
+    return bool(min(p[0], q[0]) <= r[0] <= max(p[0], q[0]) and min(p[1], q[1]) <= r[1] <= max(p[1], q[1]))
+
+
+def _segments_meet(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> bool:
+    o1, o2, o3, o4 = _orient(a, b, c), _orient(a, b, d), _orient(c, d, a), _orient(c, d, b)
+    if ((o1 > 0) != (o2 > 0)) and ((o3 > 0) != (o4 > 0)) and o1 and o2 and o3 and o4:
+        return True
+    return ((o1 == 0 and _on_segment(a, b, c)) or (o2 == 0 and _on_segment(a, b, d))
+            or (o3 == 0 and _on_segment(c, d, a)) or (o4 == 0 and _on_segment(c, d, b)))
+
+
+def self_intersection(poly: np.ndarray) -> tuple[int, int] | None:
+    """The first pair of edges (k, m) that cross or touch, None for a simple polygon.
+
+    Edge k runs from vertex k to vertex k+1; neighbouring edges share a vertex and are not
+    compared. O(K^2): region outlines have a handful of vertices.
+    """
+    k_max = len(poly)
+    for k in range(k_max):
+        a, b = poly[k], poly[(k + 1) % k_max]
+        for m in range(k + 2, k_max):
+            if k == 0 and m == k_max - 1:
+                continue  # the closing edge shares vertex 0 with edge 0
+            if _segments_meet(a, b, poly[m], poly[(m + 1) % k_max]):
+                return k, m
+    return None
+
+
 @dataclass(frozen=True)
 class Region:
     """A named simple polygon, vertices ``(K, 2)`` float64 in m (either orientation)."""
@@ -68,6 +113,14 @@ class Region:
         poly = np.asarray(self.polygon, dtype=np.float64)
         if poly.ndim != 2 or poly.shape[1] != 2 or poly.shape[0] < 3 or not np.isfinite(poly).all():
             raise RegionError(f"region {self.name!r}: polygon needs >= 3 finite (x, y) vertices")
+        span = float(np.ptp(poly, axis=0).max())
+        if not abs(polygon_area(poly)) > 1e-9 * span * span:
+            raise RegionError(f"region {self.name!r}: polygon has no area (its vertices are on a line or repeat)")
+        crossing = self_intersection(poly)
+        if crossing is not None:
+            a, b = crossing
+            raise RegionError(f"region {self.name!r}: polygon edges {a + 1} and {b + 1} cross "
+                              "(give the vertices in order around the outline)")
         object.__setattr__(self, "polygon", poly)
 
     def contains(self, x, y) -> np.ndarray:
@@ -232,5 +285,10 @@ class Membership:
         size = int(ids.max()) + 1 if len(ids) else 0
         by_id = np.zeros((len(self.layout.regions), size), dtype=bool)
         by_id[:, ids] = self.layout.masks(x, y)
+        if self._masks is None:
+            for name, members in zip(self.layout.names, by_id.sum(axis=1)):
+                if not members:
+                    warnings.warn(RegionWarning(f"region {name!r} holds no grain of the first frame "
+                                                "(outside the pile?): its metrics stay empty"), stacklevel=2)
         self._masks = by_id
         return by_id

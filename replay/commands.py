@@ -24,7 +24,9 @@ def _cli_errors(*errors: type[BaseException]):
         try:
             yield
         except (ValueError, *errors) as exc:
-            raise click.ClickException(str(exc)) from None
+            raise click.ClickException(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+        except OSError as exc:  # an output that cannot be written (/proc, a full disk, ...)
+            raise click.ClickException(f"{exc.filename or ''}: {exc.strerror or exc}".lstrip(": ")) from None
 
 
 @click.command()
@@ -48,7 +50,10 @@ def demo(folder: Path, scenario: str, position: str | None, seed: int | None, ev
 
     from .demo import run_demo
 
-    with _cli_errors(ScenarioError, RuntimeError, OSError):
+    from sim.outputs import refuse_overwriting_inputs
+
+    with _cli_errors(ScenarioError, RuntimeError):
+        refuse_overwriting_inputs([], [scenario], folders=[folder])
         run_demo(folder, scenario=scenario, position=position, seed=seed, every=every, echo=click.echo)
 
 
@@ -67,15 +72,17 @@ def replay(log: Path, plots: Path | None, as_json: bool, speed: float | None, ed
     """Replay a finished or crashed LOG through the monitor (same code as live)."""
     from monitor.online import Monitor, MonitorError, ParquetSink, summary_lines
     from sim.log import LogFormatError, open_log
+    from sim.outputs import refuse_overwriting_inputs
     from sim.scenario import Scenario
 
     from .session import replay_log
 
     with _cli_errors(LogFormatError, MonitorError):
+        refuse_overwriting_inputs([metrics_out], [log], folders=[plots])
         monitor = None
         if edge_rule is not None:
             with open_log(log) as lf:
-                monitor = Monitor(Scenario.from_dict(lf.scenario), edge_rule=edge_rule)
+                monitor = Monitor(Scenario.from_dict(lf.scenario, f"{log}: the log's scenario"), edge_rule=edge_rule)
         sinks = [ParquetSink(metrics_out)] if metrics_out else []
         result = replay_log(log, monitor=monitor, sinks=sinks, speed=speed,
                             snapshot_times=_snapshot_times(log) if plots else ())
@@ -160,7 +167,10 @@ def validate(scenario: str, positions: str, seeds: str, tolerance: float, worker
     def on_pack(s):
         click.echo(f"pile for seed {s.seed} (packed once, then cached) ...", err=True)
 
+    from sim.outputs import refuse_overwriting_inputs
+
     with _cli_errors(ScenarioError, RuntimeError):
+        refuse_overwriting_inputs([], [scenario], folders=[report_dir, runs_dir])
         v = run_validation(scenario, positions=_positions(positions), seeds=_seeds(seeds), tolerance=tolerance,
                            workers=workers, scheduler=scheduler, runs_dir=runs_dir, quiet_run=not no_rest_run, on_run=on_run,
                            on_pack=on_pack)
@@ -210,7 +220,10 @@ def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_thresho
         what = "reused" if o.reused else ("FAILED: " + o.error if o.error else "simulated")
         click.echo(f"  run {o.scenario.plate.position} k={o.scenario.strength_reduction:.5g}: {what}", err=True)
 
+    from sim.outputs import atomic_output, refuse_overwriting_inputs
+
     with _cli_errors(ScenarioError, RuntimeError):
+        refuse_overwriting_inputs([], [scenario], folders=[report_dir, runs_dir])
         result = run_srm(scenario, positions=_positions(positions), k_min=k_min, k_max=k_max, tolerance=tolerance,
                          velocity_threshold=velocity_threshold * 1e-3, duration=duration, workers=workers,
                          scheduler=scheduler, runs_dir=runs_dir, on_run=on_run)
@@ -220,7 +233,8 @@ def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_thresho
 
             report_dir.mkdir(parents=True, exist_ok=True)
             cols = list(result.rows[0]) if result.rows else []
-            pq.write_table(pa.table({c: [r[c] for r in result.rows] for c in cols}), report_dir / "srm_runs.parquet")
+            with atomic_output(report_dir / "srm_runs.parquet") as tmp:
+                pq.write_table(pa.table({c: [r[c] for r in result.rows] for c in cols}), tmp)
             srm_figure(result, report_dir)
     j = result.to_json()
     if as_json:
@@ -256,7 +270,10 @@ def sweep(spec, workers, scheduler, out):
             f"alarm {_fmt_s(row['alarm_time_s'])}, E peak {_fmt_s(row['e_peak_time_s'])}")
         click.echo(f"[{n}/{total}] {params}: {what}", err=True)
 
+    from sim.outputs import refuse_overwriting_inputs
+
     with _cli_errors(SweepError, RuntimeError):
+        refuse_overwriting_inputs([], [spec], folders=[out])
         spec_obj = load_sweep(spec)
         rows = run_sweep(spec_obj, out, workers=workers, scheduler=scheduler, on_row=on_row)
         sweep_figures(rows, list(spec_obj.parameters), out)

@@ -101,6 +101,10 @@ class _MetricsCollector:
         pass
 
 
+#: Slowest replay pace, times simulated time (slower would sleep past what time.sleep takes).
+MIN_SPEED = 1e-6
+
+
 def _paced(records: Iterable, speed: float | None) -> Iterator:
     """Yield records no faster than ``speed`` x simulated time (None = as fast as possible)."""
     if not speed:
@@ -134,6 +138,8 @@ def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Seque
     ReplayResult
     """
     path = Path(path)
+    if speed is not None and not (speed >= MIN_SPEED):  # NaN fails too
+        raise ValueError(f"speed must be a number >= {MIN_SPEED:g} (times simulated time), got {speed!r}")
     probe: list[ProbeSample] = []
     plate: list[PlateSample] = []
     breaks: list[BondBreak] = []
@@ -142,7 +148,7 @@ def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Seque
     pending = sorted(snapshot_times)
 
     with open_log(path) as log:
-        scenario = Scenario.from_dict(log.scenario)
+        scenario = Scenario.from_dict(log.scenario, f"{path}: the log's scenario")
         mon = monitor if monitor is not None else Monitor(scenario)
         collector = _MetricsCollector()
 

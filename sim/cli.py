@@ -39,9 +39,16 @@ def _pack_progress():
     return show
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    click.echo(f"warning: {message}", err=True)
+
+
 @click.group()
 def sim() -> None:
     """Build slope piles and run the DEM (publishes a frame log)."""
+    import warnings
+
+    warnings.showwarning = _one_line_warning  # e.g. a corrupt cached pile being rebuilt
 
 
 @sim.command()
@@ -87,30 +94,45 @@ def pack(scenario_name: str, seed: int | None, cache_dir: Path | None, quiet: bo
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option("--monitor", "with_monitor", is_flag=True,
               help="Also start `slopewatch monitor LOG --follow` in a second process, attached live.")
+@click.option("--max-log-gb", type=click.FloatRange(min=0, min_open=True), default=5.0, show_default=True,
+              help="Refuse a run whose log is estimated above this size, GB.")
 def run(scenario_name: str, seed: int | None, plate: str | None, duration: float | None,
         frame_interval: float | None, strength_reduction: float | None, dt: float | None,
-        cache_dir: Path | None, out: str, quiet: bool, with_monitor: bool) -> None:
+        cache_dir: Path | None, out: str, quiet: bool, with_monitor: bool, max_log_gb: float) -> None:
     """Run the plate loading of a scenario and write the frame log (live) to --out."""
     from .engine import BlowUpError
+    from .log import claim_log
+    from .outputs import OutputError, refuse_overwriting_inputs
     from .packing import PackingError
-    from .run import run_scenario
+    from .run import check_log_size, run_scenario
 
     scenario = _load(scenario_name, seed=seed, plate_position=plate, duration=duration,
                      frame_interval=frame_interval, strength_reduction=strength_reduction, dt=dt)
     monitor = None
-    if with_monitor:
-        if out == "-":
-            raise click.UsageError("--monitor needs --out LOG (pipe to `slopewatch monitor -` instead)")
-        Path(out).unlink(missing_ok=True)  # the monitor must not attach to an older run's log
-        # A separate process, started by command line: the simulator never imports the monitor.
-        monitor = subprocess.Popen([sys.executable, "-m", "replay.cli", "monitor", out, "--follow"])
+    try:
+        refuse_overwriting_inputs([out], [scenario_name])
+        check_log_size(scenario, max_log_gb * 1e9)
+        if with_monitor:
+            if out == "-":
+                raise click.UsageError("--monitor needs --out LOG (pipe to `slopewatch monitor -` instead)")
+            claim_log(out)  # the monitor must not attach to an older run's log, nor a live one be lost
+            # A separate process, started by command line: the simulator never imports the monitor.
+            monitor = subprocess.Popen([sys.executable, "-m", "replay.cli", "monitor", out, "--follow"])
+    except (OutputError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from None
+    except OSError as exc:
+        raise click.ClickException(_os_error(exc, out)) from None
     bar = None if quiet else _RunBar(scenario)
     try:
-        result = run_scenario(scenario, out, progress=bar, cache_dir=cache_dir)
+        result = run_scenario(scenario, out, progress=bar, cache_dir=cache_dir, max_log_bytes=max_log_gb * 1e9)
     except BlowUpError as exc:
         raise click.ClickException(f"{exc}; the log up to then is in {out}") from None
     except (PackingError, ValueError) as exc:
         raise click.ClickException(str(exc)) from None
+    except BrokenPipeError:
+        raise click.ClickException(f"{out}: the reader closed the pipe") from None
+    except OSError as exc:
+        raise click.ClickException(_os_error(exc, out)) from None
     finally:
         if bar is not None:
             bar.close()
@@ -122,6 +144,11 @@ def run(scenario_name: str, seed: int | None, plate: str | None, duration: float
         f"{result.bonds_broken_shear} shear; E probe vy min {result.probe_min_vy * 1e3:.2f} mm/s at "
         f"{result.probe_min_vy_t:.3f} s; wall {result.wall_s:.1f} s "
         f"(frame output {100 * result.output_overhead:.1f}% of stepping)", err=True)
+
+
+def _os_error(exc: OSError, path: str) -> str:
+    """One line for a failed open/write: the file and the reason."""
+    return f"{exc.filename or path}: {exc.strerror or exc}"
 
 
 class _RunBar:

@@ -27,8 +27,11 @@ def _library_errors() -> Iterator[None]:
         warnings.simplefilter("always", LogTruncatedWarning)
         try:
             yield
-        except (LogFormatError, FileNotFoundError, OSError, ValueError) as exc:
+        except (LogFormatError, ValueError) as exc:
             raise click.ClickException(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+        except OSError as exc:
+            message = f"{exc.filename}: {exc.strerror}" if exc.filename and exc.strerror else str(exc)
+            raise click.ClickException(message.splitlines()[0] if message else type(exc).__name__) from None
         finally:
             for w in caught:
                 if issubclass(w.category, LogTruncatedWarning):
@@ -101,7 +104,9 @@ def export(log_path: Path, out_dir: Path, every: int) -> None:
     """
     with _library_errors():
         from sim.log import export_parquet, open_log
+        from sim.outputs import refuse_overwriting_inputs
 
+        refuse_overwriting_inputs([], [log_path], folders=[out_dir])
         with open_log(log_path) as lf:
             with click.progressbar(length=lf.frame_count, label="exporting frames",
                                    file=sys.stderr) as bar:
@@ -117,7 +122,9 @@ def recover(log_path: Path, out: Path) -> None:
     """Rewrite a crashed or cut-off LOG as a finished, indexed log OUT."""
     with _library_errors():
         from sim.log import recover_log
+        from sim.outputs import refuse_overwriting_inputs
 
+        refuse_overwriting_inputs([out], [log_path])
         result = recover_log(log_path, out)
     note = " (added an end-of-run marker with status error)" if result["added_run_end"] else ""
     click.echo(f"wrote {out}: {result['frames']} frames{note}")

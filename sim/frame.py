@@ -21,6 +21,7 @@ Conventions (SI throughout):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -119,6 +120,35 @@ class Frame:
     particles: Particles
     contacts: Contacts
     extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def check(self) -> "Frame":
+        """Raise ``ValueError`` unless the frame keeps the contract; return it.
+
+        Particle ids must be 0..N-1, each once (they index per-grain arrays: a negative id
+        indexes from the end, and an id of 2e9 made the monitor allocate 9 GiB); positions
+        and radii must be finite and radii > 0; contacts must name particles of the frame.
+        The reader calls this for every frame it decodes (about 10 us for 1500 grains).
+        """
+        ids, n = self.particles.id, len(self.particles)
+        if n and not np.array_equal(ids, np.arange(n, dtype=ids.dtype)):
+            lo, hi = int(ids.min()), int(ids.max())
+            if lo < 0 or hi >= n:
+                raise ValueError(f"frame {self.index}: particle id {lo if lo < 0 else hi} is outside 0..{n - 1}")
+            if np.unique(ids).size != n:
+                raise ValueError(f"frame {self.index}: particle ids repeat")
+        for name in ("x", "y", "radius"):
+            values = getattr(self.particles, name)
+            if not np.isfinite(values).all():
+                raise ValueError(f"frame {self.index}: particle {name} not finite "
+                                 f"(id {int(ids[np.flatnonzero(~np.isfinite(values))[0]])})")
+        if n and not (self.particles.radius > 0).all():
+            raise ValueError(f"frame {self.index}: a particle radius is <= 0")
+        if not math.isfinite(self.t):
+            raise ValueError(f"frame {self.index}: time {self.t} is not finite")
+        c = self.contacts
+        if len(c) and (min(int(c.i.min()), int(c.j.min())) < 0 or max(int(c.i.max()), int(c.j.max())) >= n):
+            raise ValueError(f"frame {self.index}: a contact names a particle outside 0..{n - 1}")
+        return self
 
 
 # --- small scalar records, one per message on their JSON channels -------------------------

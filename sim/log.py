@@ -49,7 +49,9 @@ Examples
 from __future__ import annotations
 
 import bisect
+import contextlib
 import dataclasses
+import errno
 import fcntl
 import functools
 import io
@@ -73,6 +75,7 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 from mcap.well_known import MessageEncoding, SchemaEncoding
 
 from . import LOG_FORMAT_VERSION
+from .outputs import atomic_output, refuse_overwriting_inputs
 from .frame import (
     CONTACT_FIELDS,
     PARTICLE_FIELDS,
@@ -95,6 +98,7 @@ __all__ = [
     "LogTruncatedWarning",
     "LogWriter",
     "McapJsonWriter",
+    "claim_log",
     "export_parquet",
     "follow_log",
     "open_log",
@@ -302,7 +306,7 @@ def _decode_frame(data: bytes | memoryview, where: str) -> Frame:
         extra = {n: _column_numpy(c) for n, c in columns.items() if n not in _RESERVED}
         return Frame(index=int(columns["index"][0].as_py()), t=float(columns["t"][0].as_py()),
                      particles=Particles.from_arrays(**particles),
-                     contacts=Contacts.from_arrays(**contacts), extra=extra)
+                     contacts=Contacts.from_arrays(**contacts), extra=extra).check()
     except (pa.ArrowException, ValueError, TypeError) as exc:
         if isinstance(exc, LogFormatError):
             raise
@@ -351,7 +355,23 @@ def _lock(fd: int, name: str) -> None:
             return
         except BlockingIOError:
             time.sleep(0.001)
-    raise OSError(f"{name}: another process is writing this log")
+    raise BlockingIOError(errno.EAGAIN, "another process is writing this log", name)
+
+
+def claim_log(path: str | os.PathLike) -> None:
+    """Empty the log file ``path`` for a new run, refusing while another process writes it.
+
+    For ``sim run --monitor``: the monitor, started before the run writes its first byte,
+    must not attach to an older run's log, and a log that a live simulator still writes
+    (it holds the lock) must not be lost. Raises ``OSError`` naming the file.
+    """
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    try:
+        if stat.S_ISREG(os.fstat(fd).st_mode):
+            _lock(fd, str(path))
+            os.ftruncate(fd, 0)
+    finally:
+        os.close(fd)  # releases the lock; the run takes it again when it starts writing
 
 
 class _Target:
@@ -817,6 +837,8 @@ class _Decoder:
         self.schemas: dict[int, tuple[str, str]] = {}
         self.channels: dict[int, _Channel] = {}
         self.data_end = False
+        #: the CRC-checked ``scenario.json`` attachment, bytes (None before it, or without one)
+        self.scenario_attachment: bytes | None = None
 
     def _corrupt(self, what: str, offset: int) -> LogFormatError:
         return LogFormatError(f"{self.name}: corrupt {what} record at byte {offset}")
@@ -839,6 +861,8 @@ class _Decoder:
                 self._schema(c)
             elif opcode == Opcode.CHANNEL:
                 self._channel(c)
+            elif opcode == Opcode.ATTACHMENT:
+                self._attachment(c, offset)
             elif opcode == Opcode.CHUNK:
                 return self._chunk(c, offset)
             elif opcode == Opcode.MESSAGE:
@@ -850,6 +874,18 @@ class _Decoder:
             raise self._corrupt(Opcode(opcode).name.lower() if opcode in _OPCODES else "private",
                                 offset) from None
         return []
+
+    def _attachment(self, c: _Cursor, offset: int) -> None:
+        c.u64(), c.u64()  # log_time, create_time
+        name = c.string()
+        c.string()  # media type
+        data = c.take(c.u64())
+        crc_end = c.pos
+        crc = c.u32()
+        if crc and zlib.crc32(c.buf[:crc_end]) != crc:
+            raise LogFormatError(f"{self.name}: attachment {name!r} at byte {offset}: CRC mismatch (corrupt data)")
+        if name == SCENARIO_ATTACHMENT and self.scenario_attachment is None:
+            self.scenario_attachment = bytes(data)
 
     def _need_meta(self, offset: int) -> None:
         if self.meta is None:
@@ -916,7 +952,7 @@ class _Decoder:
 class _MetaView:
     """The slopewatch metadata as attributes (shared by every reader)."""
 
-    def _set_meta(self, name: str, meta: dict[str, str]) -> None:
+    def _set_meta(self, name: str, meta: dict[str, str], attachment: bytes | None = None) -> None:
         version = meta.get("format_version", "")
         if version.split(".")[0] != LOG_FORMAT_VERSION.split(".")[0]:
             raise LogFormatError(f"{name}: log format version {version!r} is not supported "
@@ -925,6 +961,15 @@ class _MetaView:
             scenario = json.loads(meta.get("scenario", ""))
         except json.JSONDecodeError:
             raise LogFormatError(f"{name}: the scenario in the metadata is not valid JSON") from None
+        if attachment is not None:
+            # the metadata record has no CRC; the attachment has one: they must agree
+            try:
+                attached = json.loads(attachment)
+            except (json.JSONDecodeError, UnicodeDecodeError):
+                raise LogFormatError(f"{name}: the {SCENARIO_ATTACHMENT} attachment is not valid JSON") from None
+            if attached != scenario:
+                raise LogFormatError(f"{name}: the scenario in the metadata differs from the CRC-checked "
+                                     f"{SCENARIO_ATTACHMENT} attachment (corrupt metadata)")
         self.scenario: dict[str, Any] = scenario
         self.code_version: str = meta.get("code_version", "")
         self.format_version: str = version
@@ -1006,7 +1051,7 @@ class LogFollower(_MetaView):
                     for offset, opcode, body in splitter.records():
                         for msg in decoder.consume(offset, opcode, body):
                             if not hasattr(self, "scenario"):
-                                self._set_meta(name, decoder.meta or {})
+                                self._set_meta(name, decoder.meta or {}, decoder.scenario_attachment)
                             record = decoder.decode(msg)
                             if record is None:
                                 continue
@@ -1096,7 +1141,7 @@ class LogStream(_MetaView):
             for offset, opcode, body in splitter.records():
                 for msg in decoder.consume(offset, opcode, body):
                     if not hasattr(self, "scenario"):
-                        self._set_meta(self.name, decoder.meta or {})
+                        self._set_meta(self.name, decoder.meta or {}, decoder.scenario_attachment)
                     record = decoder.decode(msg)
                     if record is None:
                         continue
@@ -1162,7 +1207,7 @@ class LogFile(_MetaView):
                 self._scan()
             if self._decoder.meta is None:
                 raise LogFormatError(f"{self.name}: not a slopewatch log (no {METADATA_NAME!r} metadata)")
-            self._set_meta(self.name, self._decoder.meta)
+            self._set_meta(self.name, self._decoder.meta, self._decoder.scenario_attachment)
             self._frame_ch = {cid for cid, ch in self._decoder.channels.items() if ch.topic == FRAME_TOPIC}
             self.frame_count = sum(self._counts.get(cid, 0) for cid in self._frame_ch)
             self._frame_refs = [r for r in self._refs if r.channels is None or r.channels & self._frame_ch]
@@ -1204,14 +1249,19 @@ class LogFile(_MetaView):
         # the head of the file: Header, then the slopewatch Metadata before any chunk
         head = _Splitter(self.name)
         offset = 0
-        while d.meta is None and offset < summary_start:
+        head_done = False
+        while not head_done and offset < summary_start:
             head.feed(self._read_at(offset, min(_READ_PIECE, summary_start - offset)))
             offset += min(_READ_PIECE, summary_start - offset)
             for off, op, rec in head.records():
                 if op in (Opcode.CHUNK, Opcode.MESSAGE, Opcode.DATA_END):
-                    return False  # no metadata first: let the scan report it
+                    if d.meta is None:
+                        return False  # no metadata first: let the scan report it
+                    head_done = True
+                    break
                 d.consume(off, op, rec)
-                if d.meta is not None:
+                if d.meta is not None and d.scenario_attachment is not None:
+                    head_done = True
                     break
         refs: list[_ChunkRef] = []
         stats = False
@@ -1463,7 +1513,18 @@ def export_parquet(log: LogFile, out_dir: str | os.PathLike, every: int = 1,
         "contacts": pa.schema([("frame", pa.int64()), ("t", pa.float64())] +
                               [(n, pa.from_numpy_dtype(CONTACT_FIELDS[n])) for n in _CONTACT_TABLE]),
     }
-    writers = {k: pq.ParquetWriter(paths[k], schemas[k]) for k in paths}
+    # written under temporary names and renamed at the end: a failed export (a corrupt
+    # frame halfway) leaves the folder as it was, not with half tables
+    with contextlib.ExitStack() as stack:
+        temps = {k: stack.enter_context(atomic_output(paths[k])) for k in paths}
+        counts = _export_frames(log, {k: pq.ParquetWriter(temps[k], schemas[k]) for k in paths}, schemas,
+                                every, progress, batch_frames)
+    return {"particles": str(paths["particles"]), "contacts": str(paths["contacts"]), **counts}
+
+
+def _export_frames(log: LogFile, writers: dict[str, Any], schemas: dict[str, pa.Schema], every: int,
+                   progress: Callable[[int], None] | None, batch_frames: int) -> dict[str, int]:
+    """Write every ``every``-th frame of ``log`` through the two ParquetWriters; the counts."""
     rows = {"particles": 0, "contacts": 0}
     kept = 0
     batch: list[Frame] = []
@@ -1490,8 +1551,7 @@ def export_parquet(log: LogFile, out_dir: str | os.PathLike, every: int = 1,
     finally:
         for w in writers.values():
             w.close()
-    return {"particles": str(paths["particles"]), "contacts": str(paths["contacts"]),
-            "frames": kept, "particle_rows": rows["particles"], "contact_rows": rows["contacts"]}
+    return {"frames": kept, "particle_rows": rows["particles"], "contact_rows": rows["contacts"]}
 
 
 def recover_log(source: str | os.PathLike, dest: str | os.PathLike) -> dict[str, Any]:
@@ -1501,11 +1561,10 @@ def recover_log(source: str | os.PathLike, dest: str | os.PathLike) -> dict[str,
     where the original was cut. Returns the frame count, the cut offset and whether a
     marker was added. Warnings of the source (truncation) are the caller's to show.
     """
-    if Path(source).resolve() == Path(dest).resolve():
-        raise ValueError(f"{dest}: the output must differ from the log being recovered")
-    with open_log(source) as log:
+    refuse_overwriting_inputs([dest], [source])
+    with open_log(source) as log, atomic_output(dest) as tmp:
         t_last = 0.0
-        with LogWriter(dest, log.scenario, log.code_version) as writer:
+        with LogWriter(tmp, log.scenario, log.code_version) as writer:
             for ref in log._refs:
                 for msg in log._messages(ref):
                     topic = log._decoder.channels[msg.channel].topic

@@ -46,6 +46,9 @@ import json
 import math
 import os
 import time
+import warnings
+import zipfile
+import zlib
 from dataclasses import asdict, dataclass, replace
 from importlib import metadata
 from pathlib import Path
@@ -76,12 +79,22 @@ REST_CHECK_INTERVAL = 0.002
 #: Settling never stops before this much simulated time, s (lets the first impacts happen).
 MIN_SETTLE_TIME = 0.01
 
+#: A batch of rain may take at most this long to fall, s of simulated time: weaker gravity
+#: (0 never lets the grains land) is refused rather than packed for ever.
+MAX_FALL_TIME = 2.0
+#: Settling (``packing.settle_time_s``, ``packing.rest_time_s``) is limited to this, s.
+MAX_SETTLE_TIME = 10.0
+
 #: progress(stage, t_simulated_s, t_limit_s, mean_speed_m_s)
 PackProgress = Callable[[str, float, float, float], None]
 
 
 class PackingError(RuntimeError):
     """The pile cannot be built as the scenario asks (message says which value to change)."""
+
+
+class PileCacheWarning(UserWarning):
+    """A cached pile could not be read (cut off, corrupt, foreign); it is rebuilt."""
 
 
 # --- pure geometry ---------------------------------------------------------------------------
@@ -382,6 +395,9 @@ def build_bed(scenario: Scenario, progress: PackProgress | None = None) -> Packe
     from .engine import Engine
 
     s = packing_scenario(scenario)
+    for name, value in (("packing.settle_time_s", s.packing.settle_time), ("packing.rest_time_s", s.packing.rest_time)):
+        if value > MAX_SETTLE_TIME:
+            raise PackingError(f"{name} = {value:g}: settling is limited to {MAX_SETTLE_TIME:g} s")
     wall0 = time.perf_counter()
     rng = np.random.default_rng(s.seed)
     d = s.pile.particle_diameter
@@ -407,9 +423,12 @@ def build_bed(scenario: Scenario, progress: PackProgress | None = None) -> Packe
         # small random velocities break the lattice symmetry during the fall
         vel = np.vstack([vel, rng.normal(0.0, 0.01, new_pos.shape)])
         omega = np.concatenate([omega, np.zeros(new_r.size)])
-        engine = Engine(s, pos, radii, velocities=vel, omega=omega, t=simulated)
         # free-fall time of the batch's highest grain to the floor: an upper bound for all
-        fall = math.sqrt(2 * max(float(new_pos[:, 1].max()) - s.box.y_floor, d) / max(s.run.gravity, 1e-9))
+        fall = math.sqrt(2 * max(float(new_pos[:, 1].max()) - s.box.y_floor, d) / max(s.run.gravity, 1e-300))
+        if fall > MAX_FALL_TIME:
+            raise PackingError(f"run.gravity_m_s2 = {s.run.gravity:g}: the rained grains would take "
+                               f"{fall:.3g} s to fall (at most {MAX_FALL_TIME:g} s); packing needs gravity")
+        engine = Engine(s, pos, radii, velocities=vel, omega=omega, t=simulated)
         # every batch falls its full time: the mean speed of the whole bed would call a batch
         # landed while its grains are still in the air
         dt_sim, mean, at_rest = settle(engine, fall + RAIN_SETTLE_EXTRA, 0.0, f"rain {batch + 1}", progress)
@@ -524,14 +543,35 @@ def load_or_build_pile(scenario: Scenario, cache_dir: str | Path | None = None,
     """
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     pile_path = cache / f"pile-{pile_key(scenario, 'pile')}.npz"
-    if pile_path.exists():
-        pile = PackedPile.load(pile_path)
+    pile = _load_cached(pile_path, pile_key(scenario, "pile"))
+    if pile is not None:
         return replace(pile, facts={**pile.facts, "cached": True, "path": str(pile_path)})
     bed_path = cache / f"bed-{pile_key(scenario, 'bed')}.npz"
-    bed = PackedPile.load(bed_path) if bed_path.exists() else None
+    bed = _load_cached(bed_path, pile_key(scenario, "bed"))
     if bed is None:
         bed = build_bed(scenario, progress)
         bed.save(bed_path)
     pile = build_pile(scenario, progress, bed=bed)
     pile.save(pile_path)
     return replace(pile, facts={**pile.facts, "cached": False, "path": str(pile_path)})
+
+
+def _load_cached(path: Path, key: str) -> PackedPile | None:
+    """A cached pile or bed, or None when there is none or it cannot be used.
+
+    A file that fails to load (cut off, a flipped byte, not ours) or holds another key is
+    reported with a :class:`PileCacheWarning` naming it, and then rebuilt by the caller.
+    """
+    if not path.exists():
+        return None
+    try:
+        pile = PackedPile.load(path)
+        if pile.key != key:
+            raise ValueError(f"it holds pile {pile.key}, not {key}")
+        if not {"positions", "radii"} <= set(pile.state):
+            raise ValueError("it lacks the grain positions")
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        warnings.warn(PileCacheWarning(f"{path}: unreadable cached pile ({reason}); rebuilding it"), stacklevel=3)
+        return None
+    return pile

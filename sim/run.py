@@ -33,7 +33,7 @@ from typing import IO, Callable
 import numpy as np
 
 from .frame import BondCount, Frame, PlateSample, ProbeSample, RunEnd
-from .scenario import Scenario
+from .scenario import Scenario, ScenarioError
 
 
 @dataclass(frozen=True)
@@ -152,9 +152,26 @@ def aligned_dt(dt: float, frame_interval: float) -> tuple[float, int]:
     return frame_interval / n, n
 
 
+#: Default limit of a run's log size, bytes (``sim run --max-log-gb``).
+DEFAULT_MAX_LOG_BYTES = 5e9
+
+
+def check_log_size(scenario: Scenario, max_log_bytes: float | None, particles: int | None = None) -> float:
+    """The run's estimated log size, bytes; :class:`ScenarioError` above ``max_log_bytes``."""
+    size = scenario.estimated_log_bytes(particles)
+    if max_log_bytes is not None and not size <= max_log_bytes:
+        frames = scenario.run.duration / scenario.run.frame_interval + 1
+        raise ScenarioError(f"the log would take about {size / 1e9:.3g} GB ({frames:.3g} frames at "
+                            f"{scenario.run.frame_interval:g} s over {scenario.run.duration:g} s), above the "
+                            f"{max_log_bytes / 1e9:g} GB limit: shorten the run, lengthen --frame-interval "
+                            "or raise --max-log-gb")
+    return size
+
+
 def run_scenario(scenario: Scenario, out: str | Path | IO[bytes], *, pile=None,
                  progress: Callable[[RunProgress], None] | None = None,
-                 code_version: str | None = None, cache_dir: str | Path | None = None) -> RunResult:
+                 code_version: str | None = None, cache_dir: str | Path | None = None,
+                 max_log_bytes: float | None = DEFAULT_MAX_LOG_BYTES) -> RunResult:
     """Load (or build) the pile and run the plate loading, writing the log to ``out``.
 
     Parameters
@@ -171,6 +188,9 @@ def run_scenario(scenario: Scenario, out: str | Path | IO[bytes], *, pile=None,
         Written into the log; defaults to :func:`sim.packing.code_version`.
     cache_dir : path, optional
         Pile cache folder (see :func:`sim.packing.load_or_build_pile`).
+    max_log_bytes : float, optional
+        Refuse a run whose log would be larger than this, bytes (estimated before packing
+        and again with the packed pile's grain count); None = no limit.
 
     Returns
     -------
@@ -180,6 +200,9 @@ def run_scenario(scenario: Scenario, out: str | Path | IO[bytes], *, pile=None,
     ------
     BlowUpError
         After writing ``RunEnd(status="error")``: the log up to then stays readable.
+    ScenarioError
+        Before anything is written: the log would exceed ``max_log_bytes``, or the plate
+        would cross a grain radius in one time step.
     """
     from .engine import BlowUpError, PlateMotion
     from .log import LogWriter
@@ -187,10 +210,13 @@ def run_scenario(scenario: Scenario, out: str | Path | IO[bytes], *, pile=None,
     from .packing import load_or_build_pile
 
     wall0 = time.perf_counter()
+    check_log_size(scenario, max_log_bytes)
     if pile is None:
         pile = load_or_build_pile(scenario, cache_dir)
+    check_log_size(scenario, max_log_bytes, particles=pile.n_particles)
     engine = pile.engine(scenario)
     dt, steps_per_frame = aligned_dt(engine.dt, scenario.run.frame_interval)
+    scenario.check_plate_step(dt)
     run_scenario_ = replace(scenario, run=replace(scenario.run, dt=dt))
     if dt != engine.dt:
         engine = pile.engine(run_scenario_)

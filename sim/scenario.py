@@ -26,11 +26,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 BUILTIN_SCENARIOS = ("paper", "quick")
 
@@ -244,19 +245,36 @@ class Scenario:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Scenario":
-        """Inverse of :meth:`to_dict`; unknown keys are ignored (newer logs)."""
+    def from_dict(cls, data: dict[str, Any], source: str = "scenario") -> "Scenario":
+        """Inverse of :meth:`to_dict`, validated like a TOML scenario.
+
+        Every section and every field must be there (a log's writer writes them all), with
+        the right types and finite numbers; keys this version does not know are ignored
+        (newer logs). Raises :class:`ScenarioError` naming ``source`` and the key.
+        """
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{source}: the scenario is not a JSON object")
         kwargs: dict[str, Any] = {}
         for f in fields(cls):
+            if f.name == "name" and f.name not in data:
+                continue  # a name is only a label
             if f.name not in data:
-                continue
+                raise ScenarioError(f"{source}: the scenario has no {f.name!r}")
             value = data[f.name]
             sub = _SECTIONS.get(f.name)
-            if sub is not None:
-                known = {g.name for g in fields(sub)}
-                value = sub(**{k: v for k, v in value.items() if k in known})
-            kwargs[f.name] = value
-        return cls(**kwargs)
+            if sub is None:
+                kwargs[f.name] = _from_json(value, f, f"{source}: {f.name}")
+                continue
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{source}: scenario section {f.name!r} is not an object")
+            missing = [g.name for g in fields(sub) if g.name not in value]
+            if missing:
+                raise ScenarioError(f"{source}: scenario section {f.name!r} lacks {', '.join(missing)}")
+            kwargs[f.name] = sub(**{g.name: _from_json(value[g.name], g, f"{source}: {f.name}.{g.name}")
+                                    for g in fields(sub)})
+        scenario = cls(**kwargs)
+        scenario.validate(source)
+        return scenario
 
     def with_overrides(
         self,
@@ -337,13 +355,100 @@ class Scenario:
             ("strength_reduction", self.strength_reduction > 0, "must be > 0"),
             ("seed", 0 <= self.seed < 2**32, "must be in [0, 2**32)"),
         ]
+        for name, value in _numbers(self):
+            if not math.isfinite(value):
+                raise ScenarioError(f"{source}: {name} must be a finite number, got {value!r}")
+        if not isinstance(self.name, str) or not _SAFE_NAME.fullmatch(self.name):
+            raise ScenarioError(f"{source}: name {self.name!r} must be 1-64 letters, digits, '.', '_' or '-', "
+                                "starting with a letter or digit (it names cache files)")
+        for key in self.plate.positions:
+            if not isinstance(key, str) or not _SAFE_POSITION.fullmatch(key):
+                raise ScenarioError(f"{source}: plate position name {key!r} must be 1-16 letters, digits, "
+                                    "'_' or '-' (it names cache files)")
+        if self.plate.position is not None and self.plate.position not in self.plate.positions:
+            raise ScenarioError(f"{source}: plate.position {self.plate.position!r} is not one of the "
+                                f"named positions {sorted(self.plate.positions)}")
         for name, ok, why in checks:
             if not ok or (isinstance(ok, float) and math.isnan(ok)):
                 raise ScenarioError(f"{source}: {name} {why}")
+        if self.run.dt > 0:
+            self.check_plate_step(self.run.dt, source)
+
+    def check_plate_step(self, dt: float, source: str = "scenario") -> None:
+        """Refuse a plate that moves a grain radius or more in one time step ``dt`` (s).
+
+        Such a plate passes through the grains between two contact checks and loads nothing
+        (a speed of 1e9 mm/s ran with no force on the plate).
+        """
+        step = self.plate.speed * dt
+        radius = self.pile.particle_diameter * (1 - self.pile.diameter_spread) / 2
+        if step >= radius:
+            raise ScenarioError(f"{source}: plate.speed = {self.plate.speed * 1e3:g} mm/s moves the plate "
+                                f"{step * 1e3:.3g} mm per time step of {dt:.3g} s, at least a grain radius "
+                                f"({radius * 1e3:.3g} mm): it would pass through the grains")
+
+    def estimated_log_bytes(self, particles: int | None = None) -> float:
+        """About how many bytes a run's frame log takes (before it runs), bytes.
+
+        ``particles`` defaults to an estimate from the pile's area (0.8 packing fraction).
+        A frame holds 52 bytes per grain and 41 per contact (about 2.5 per grain in a bonded
+        2-D pile), plus about 1.5 kB of Arrow framing and scalar channels.
+        """
+        if particles is None:
+            r = self.pile.particle_diameter / 2
+            flat = self.pile.crest_x - self.box.x_min
+            run_out = min(self.toe_x, self.box.x_max) - self.pile.crest_x
+            area = self.pile.height * (flat + run_out / 2)
+            particles = int(0.8 * max(area, 0.0) / (math.pi * r * r))
+        frames = self.run.duration / self.run.frame_interval + 1
+        return frames * (52 * particles + 41 * 2.5 * particles + 1500)
 
 
 _SECTIONS = {"box": Box, "pile": Pile, "material": Material, "bond": Bond, "plate": Plate,
              "probe_e": ProbeE, "packing": Packing, "run": Run}
+
+#: Scenario names and plate position names go into cache file names: no path separators,
+#: no leading dot.
+_SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+_SAFE_POSITION = re.compile(r"[A-Za-z0-9_-]{1,16}")
+#: Sections a scenario file must have: where the pile is, what loads it and for how long. The
+#: others (material, bond, probe_e, packing) default to the paper's Tab. 1-2 values.
+REQUIRED_SECTIONS = ("box", "pile", "plate", "run")
+
+
+def _numbers(scenario: "Scenario") -> Iterator[tuple[str, float]]:
+    """(dotted name, value) of every number of a scenario (positions included)."""
+    for f in fields(scenario):
+        value = getattr(scenario, f.name)
+        if f.name in _SECTIONS:
+            for g in fields(value):
+                v = getattr(value, g.name)
+                if isinstance(v, dict):
+                    yield from ((f"{f.name}.{g.name}.{k}", x) for k, x in v.items())
+                elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                    yield f"{f.name}.{g.name}", v
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            yield f.name, value
+
+
+def _from_json(value: Any, f: dataclasses.Field, where: str) -> Any:
+    """One field of a scenario dict, type-checked against its dataclass annotation."""
+    kind = str(f.type)
+    if value is None and "None" in kind:
+        return None
+    if kind.startswith("dict"):
+        if not isinstance(value, dict) or not value:
+            raise ScenarioError(f"{where} must be a non-empty object of name: x (m)")
+        return {k: _number(v, f"{where}.{k}") for k, v in value.items()}
+    if kind.startswith("str"):
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where} must be a string, got {value!r}")
+        return value
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{where} must be an integer, got {value!r}")
+        return value
+    return _number(value, where)
 
 
 # --- TOML -> SI ---------------------------------------------------------------------------
@@ -447,6 +552,11 @@ def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenar
                 pos = table["positions_mm"]
                 if not isinstance(pos, dict) or not pos:
                     raise ScenarioError(f"{source}: plate.positions_mm must be a table of name = x_mm")
+                upper = [str(k).upper() for k in pos]
+                clash = sorted({k for k in pos if upper.count(str(k).upper()) > 1})
+                if clash:
+                    raise ScenarioError(f"{source}: plate.positions_mm names {', '.join(clash)} are the same "
+                                        "position (names are not case-sensitive)")
                 section = replace(section, positions={
                     str(k).upper(): _number(v, f"{source}: plate.positions_mm.{k}") * _MM for k, v in pos.items()})
             if "x_mm" in table and "position" in table:
@@ -479,13 +589,15 @@ def read_toml(path: str | Path, error: type[Exception] = ScenarioError, what: st
     (``what`` says what kind of file it should have been)."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise error(f"{path}: no such {what}") from None
     except OSError as exc:
         raise error(f"{path}: cannot read ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{path}: invalid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (byte {exc.start}); TOML files must be UTF-8") from None
     unknown = set(data) - allowed if allowed is not None else set()
     if unknown:
         raise error(f"{path}: unknown key(s) {', '.join(sorted(unknown))} "
@@ -506,7 +618,12 @@ def scenario_toml(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
         except tomllib.TOMLDecodeError as exc:  # pragma: no cover - the built-ins are tested
             raise ScenarioError(f"{source}: invalid TOML ({exc})") from None
     what = f"scenario file (built-ins: {', '.join(BUILTIN_SCENARIOS)})"
-    return read_toml(name_or_path, ScenarioError, what), str(Path(name_or_path))
+    data = read_toml(name_or_path, ScenarioError, what)
+    missing = [sec for sec in REQUIRED_SECTIONS if sec not in data]
+    if missing:
+        raise ScenarioError(f"{name_or_path}: a scenario file needs the section(s) "
+                            f"{', '.join(f'[{m}]' for m in missing)} (see sim/scenarios/quick.toml)")
+    return data, str(Path(name_or_path))
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

@@ -109,7 +109,7 @@ def test_recover(runner, logs, tmp_path):
     info = json.loads(runner.invoke(main, ["log", "info", str(out), "--json"]).stdout)
     assert info["finished"] and info["indexed"] and info["run_end"]["status"] == "error"
     assert info["truncated_at"] is None
-    _single_line_error(runner.invoke(main, ["log", "recover", str(out), str(out)]), "must differ")
+    _single_line_error(runner.invoke(main, ["log", "recover", str(out), str(out)]), "refusing to overwrite")
 
 
 def test_log_help_lists_the_commands(runner):

@@ -343,7 +343,7 @@ def test_crashed_log_reads_and_recovers(tmp_path):
         assert fixed.run_end.status == "error" and f"byte {path.stat().st_size}" in fixed.run_end.message
         assert fixed.run_end.frames == 4 and fixed.run_end.t == records[-1].t
         assert_records_equal(list(fixed.records())[:-1], records)
-    with pytest.raises(ValueError, match="must differ"):
+    with pytest.raises(ValueError, match="refusing to overwrite"):
         recover_log(out, out)
 
 
