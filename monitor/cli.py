@@ -78,18 +78,11 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
         name = exc.filename or log
         what = "no such log file" if str(name) == log else (exc.strerror or "no such file or folder")
         raise click.ClickException(f"{name}: {what}") from None
-    except BrokenPipeError:  # e.g. `| head`: the reader has what it wanted
-        _quiet_stdout()
-        sys.exit(0)
+    except BrokenPipeError:  # e.g. `| head`
+        from sim.outputs import BROKEN_PIPE_MESSAGE, silence_stdout
+
+        silence_stdout()
+        raise click.ClickException(BROKEN_PIPE_MESSAGE) from None
     except OSError as exc:
         raise click.ClickException(f"{exc.filename or log}: {exc.strerror or exc}") from None
 
-
-def _quiet_stdout() -> None:
-    """After a broken pipe: point stdout at /dev/null so the exit flush cannot fail again."""
-    import os
-
-    try:
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-    except (OSError, ValueError):
-        pass

@@ -245,7 +245,10 @@ def load_regions(path: str | Path) -> RegionLayout:
             for p in poly)
         if not ok:
             raise RegionError(f"{where} ({name}): polygon_mm must be >= 3 [x_mm, y_mm] pairs")
-        regions.append(Region(name, np.asarray(poly, dtype=np.float64) * 1e-3))
+        try:
+            regions.append(Region(name, np.asarray(poly, dtype=np.float64) * 1e-3))
+        except RegionError as exc:
+            raise RegionError(f"{path}: {exc}") from None
     alarm = data.get("alarm_region")
     names = [r.name for r in regions]
     if alarm is None:

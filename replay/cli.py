@@ -48,6 +48,15 @@ class LazyGroup(click.Group):
         except (ImportError, AttributeError):
             return None
 
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except BrokenPipeError:  # `slopewatch ... | head`: one line, not a silent exit 1
+            from sim.outputs import BROKEN_PIPE_MESSAGE, silence_stdout
+
+            silence_stdout()
+            raise click.ClickException(BROKEN_PIPE_MESSAGE) from None
+
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         # Short help from the table, so --help imports nothing.
         rows = [(n, SUBCOMMANDS[n][1]) for n in self.list_commands(ctx)]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import warnings
 from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass
@@ -46,16 +47,30 @@ def run_key(scenario: Scenario) -> str:
 
 
 def run_log_path(scenario: Scenario, runs_dir: Path | None = None) -> Path:
-    """Where the log of this run lives in the cache."""
+    """Where the log of this run lives in the cache: always a file directly in ``runs_dir``.
+
+    The readable part of the name (scenario name, position, seed, k) is cut to safe
+    characters; the run key (a hash of the whole scenario) makes it unique.
+    """
     p = scenario.plate
     where = p.position or f"x{p.x * 1e3:+.1f}mm"
     k = f"-k{scenario.strength_reduction:g}" if scenario.strength_reduction != 1.0 else ""
-    name = f"{scenario.name}-{where}-s{scenario.seed}{k}-{run_key(scenario)}.mcap"
-    return (runs_dir or default_runs_dir()) / name
+    label = _UNSAFE.sub("_", f"{scenario.name}-{where}-s{scenario.seed}{k}")[:80].lstrip(".")
+    return (runs_dir or default_runs_dir()) / f"{label}-{run_key(scenario)}.mcap"
+
+
+#: Characters a cache file name may not hold (path separators, dots starting a name, ...).
+_UNSAFE = re.compile(r"[^A-Za-z0-9._+-]")
+
+
+class RunCacheWarning(UserWarning):
+    """A cached run log cannot be reused (damaged, cut off, failed); it is simulated again."""
 
 
 def is_finished_log(path: Path) -> bool:
-    """True when ``path`` is a complete log (has its end-of-run marker, status finished)."""
+    """True when ``path`` is a complete, undamaged log (end-of-run marker with status
+    finished, every chunk's CRC good). A file that is there but fails is reported with a
+    :class:`RunCacheWarning` naming it (the caller simulates it again)."""
     from sim.log import LogFormatError, open_log
 
     if not path.exists():
@@ -64,9 +79,18 @@ def is_finished_log(path: Path) -> bool:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             with open_log(path) as log:
-                return log.finished and log.run_end is not None and log.run_end.status == "finished"
-    except (LogFormatError, OSError):
-        return False
+                if not (log.finished and log.run_end is not None and log.run_end.status == "finished"):
+                    problem = "it did not finish"
+                else:
+                    damaged = log.verify()
+                    problem = damaged[0] if damaged else None
+    except (LogFormatError, OSError) as exc:
+        problem = str(exc).splitlines()[0]
+    if problem is None:
+        return True
+    warnings.warn(RunCacheWarning(f"{path}: cached run log not reused ({problem}); simulating it again"),
+                  stacklevel=2)
+    return False
 
 
 @dataclass(frozen=True)

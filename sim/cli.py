@@ -112,10 +112,11 @@ def run(scenario_name: str, seed: int | None, plate: str | None, duration: float
     try:
         refuse_overwriting_inputs([out], [scenario_name])
         check_log_size(scenario, max_log_gb * 1e9)
+        if out != "-":
+            claim_log(out, empty=with_monitor)
         if with_monitor:
             if out == "-":
                 raise click.UsageError("--monitor needs --out LOG (pipe to `slopewatch monitor -` instead)")
-            claim_log(out)  # the monitor must not attach to an older run's log, nor a live one be lost
             # A separate process, started by command line: the simulator never imports the monitor.
             monitor = subprocess.Popen([sys.executable, "-m", "replay.cli", "monitor", out, "--follow"])
     except (OutputError, ValueError) as exc:

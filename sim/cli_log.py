@@ -20,11 +20,11 @@ _LOG = click.Path(dir_okay=False, path_type=Path)
 
 @contextlib.contextmanager
 def _library_errors() -> Iterator[None]:
-    """Library errors -> ClickException; LogTruncatedWarning -> one stderr line each."""
-    from sim.log import LogFormatError, LogTruncatedWarning
+    """Library errors -> ClickException; log warnings (cut, damaged) -> one stderr line each."""
+    from sim.log import LogFormatError, LogWarning
 
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", LogTruncatedWarning)
+        warnings.simplefilter("always", LogWarning)
         try:
             yield
         except (LogFormatError, ValueError) as exc:
@@ -34,7 +34,7 @@ def _library_errors() -> Iterator[None]:
             raise click.ClickException(message.splitlines()[0] if message else type(exc).__name__) from None
         finally:
             for w in caught:
-                if issubclass(w.category, LogTruncatedWarning):
+                if issubclass(w.category, LogWarning):
                     click.echo(f"warning: {w.message}", err=True)
                 else:
                     warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
@@ -77,6 +77,13 @@ def info(log_path: Path, as_json: bool) -> None:
     if summary["truncated_at"] is not None:
         lines.append(f"cut at    byte {summary['truncated_at']} (crashed or cut-off writer; "
                      "`slopewatch log recover` rewrites it)")
+    if summary["damaged"]:
+        lines.append(f"DAMAGED   {len(summary['damaged'])} chunk(s) fail their check (CRC); the first: "
+                     f"{summary['damaged'][0]}")
+    if summary["unknown_records"]:
+        lines.append(f"DAMAGED   {summary['unknown_records']} unknown record(s) skipped (see the warnings)")
+    if summary["trailing"]:
+        lines.append(f"trailing  {summary['trailing']}")
     plate = s.get("plate", {})
     run = s.get("run", {})
     lines.append(f"scenario  {s.get('name', '?')}, seed {s.get('seed', '?')}, strength reduction "

@@ -96,6 +96,8 @@ __all__ = [
     "LogFormatError",
     "LogStream",
     "LogTruncatedWarning",
+    "LogWarning",
+    "LogDamageWarning",
     "LogWriter",
     "McapJsonWriter",
     "claim_log",
@@ -125,8 +127,16 @@ class LogFormatError(ValueError):
     """A file is not a slopewatch log, or is corrupt; the message names the file and offset."""
 
 
-class LogTruncatedWarning(UserWarning):
+class LogWarning(UserWarning):
+    """Something in a readable log needs the user's attention (one line: file, offset)."""
+
+
+class LogTruncatedWarning(LogWarning):
     """A log ends early (crashed or cut-off writer); says how many frames were read and where."""
+
+
+class LogDamageWarning(LogWarning):
+    """A log holds records it should not (an unknown record, bytes after its end): skipped."""
 
 
 # --- scalar channels: topic, record class, field descriptions (units) for the jsonschema ---
@@ -358,18 +368,22 @@ def _lock(fd: int, name: str) -> None:
     raise BlockingIOError(errno.EAGAIN, "another process is writing this log", name)
 
 
-def claim_log(path: str | os.PathLike) -> None:
-    """Empty the log file ``path`` for a new run, refusing while another process writes it.
+def claim_log(path: str | os.PathLike, empty: bool = True) -> None:
+    """Check that no other process writes the log file ``path``; with ``empty``, empty it.
 
-    For ``sim run --monitor``: the monitor, started before the run writes its first byte,
-    must not attach to an older run's log, and a log that a live simulator still writes
-    (it holds the lock) must not be lost. Raises ``OSError`` naming the file.
+    For ``sim run``, before packing: a log that a live simulator still writes (it holds the
+    lock) is refused at once, not after the pile is built, and never lost. With
+    ``--monitor`` the file is emptied, so the monitor, started before the run writes its
+    first byte, does not attach to an older run's log. Raises ``OSError`` naming the file.
     """
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    if not empty and not os.path.exists(path):
+        return
+    fd = os.open(path, (os.O_WRONLY | os.O_CREAT if empty else os.O_RDONLY) | os.O_CLOEXEC, 0o644)
     try:
         if stat.S_ISREG(os.fstat(fd).st_mode):
             _lock(fd, str(path))
-            os.ftruncate(fd, 0)
+            if empty:
+                os.ftruncate(fd, 0)
     finally:
         os.close(fd)  # releases the lock; the run takes it again when it starts writing
 
@@ -755,6 +769,22 @@ class _Splitter:
     def pending(self) -> int:
         return len(self.buf)
 
+    def check_end(self) -> None:
+        """At the end of the input: a partial record followed by the closing magic is not a
+        cut-off log but a damaged length field; say so instead of reporting a cut."""
+        if self.state == "records" and len(self.buf) >= 9 + 8 and bytes(self.buf[-8:]) == MAGIC:
+            _, length = struct.unpack_from("<BQ", self.buf, 0)
+            raise LogFormatError(f"{self.name}: corrupt file: the record at byte {self.offset} claims {length} "
+                                 f"bytes, past the log's closing magic at byte {self.offset + len(self.buf) - 8} "
+                                 "(a damaged length field)")
+
+    def trailing(self) -> str | None:
+        """A warning text when bytes follow the closing magic of a finished log."""
+        if self.state == "done" and self.buf:
+            return (f"{self.name}: {len(self.buf)} trailing byte(s) after the end of the log at byte "
+                    f"{self.offset} ignored")
+        return None
+
     def feed(self, data: bytes) -> None:
         self.buf += data
 
@@ -839,6 +869,8 @@ class _Decoder:
         self.data_end = False
         #: the CRC-checked ``scenario.json`` attachment, bytes (None before it, or without one)
         self.scenario_attachment: bytes | None = None
+        #: private/unknown records skipped after the slopewatch metadata
+        self.unknown_records = 0
 
     def _corrupt(self, what: str, offset: int) -> LogFormatError:
         return LogFormatError(f"{self.name}: corrupt {what} record at byte {offset}")
@@ -870,6 +902,14 @@ class _Decoder:
                 return [self._message(c, f"{self.name}: message at byte {offset}")]
             elif opcode == Opcode.DATA_END:
                 self.data_end = True
+            elif opcode not in _OPCODES and self.meta is not None:
+                # private records are legal MCAP, but slopewatch writes none: inside our log
+                # this is most likely a damaged opcode, e.g. of a chunk (a frame lost)
+                self.unknown_records += 1
+                warnings.warn(LogDamageWarning(
+                    f"{self.name}: unknown record (opcode 0x{opcode:02x}, {len(view)} bytes) at byte {offset} "
+                    "skipped; slopewatch writes none, so the log may be damaged and a frame missing"),
+                    stacklevel=4)
         except _Short:
             raise self._corrupt(Opcode(opcode).name.lower() if opcode in _OPCODES else "private",
                                 offset) from None
@@ -923,6 +963,9 @@ class _Decoder:
         crc = c.u32()
         compression = c.string()
         data = _decompress(compression, c.take(c.u64()), size, where)
+        if c.pos != c.end:
+            raise LogFormatError(f"{where}: the chunk record is {c.end - c.pos} bytes longer than its "
+                                 "contents (a damaged length field)")
         if crc and zlib.crc32(data) != crc:
             raise LogFormatError(f"{where}: CRC mismatch (corrupt data)")
         out = []
@@ -994,7 +1037,8 @@ class LogFollower(_MetaView):
         self.path = Path(path)
         self.poll_interval = poll_interval
         self.stall_timeout = stall_timeout
-        self.wait_timeout = wait_timeout
+        # a stall timeout also bounds the wait for a file that never appears or stays empty
+        self.wait_timeout = stall_timeout if wait_timeout is None else wait_timeout
         self.frames = 0
         self.finished = False
         #: times a read ended inside a record (the follower then waited for the rest)
@@ -1076,6 +1120,10 @@ class LogFollower(_MetaView):
                         continue
                     if os.fstat(fd).st_size > read_to:
                         continue  # the writer's last bytes landed after our fstat
+                    if size == 0:
+                        raise LogFormatError(f"{name}: empty file and no writer after {self.wait_timeout:g} s "
+                                             "(not a log)")
+                    splitter.check_end()
                     warnings.warn(LogTruncatedWarning(
                         _truncation(name, self.frames, splitter.offset, splitter.pending > 0)
                         + " (the writer is gone)"), stacklevel=2)
@@ -1156,6 +1204,7 @@ class LogStream(_MetaView):
                         return
         if splitter.offset == 0 and splitter.pending < 8:
             raise LogFormatError(f"{self.name}: empty stream (not a log)")
+        splitter.check_end()
         warnings.warn(LogTruncatedWarning(
             _truncation(self.name, self.frames, splitter.offset, splitter.pending > 0)
             .replace("without its summary", "without an end-of-run marker")), stacklevel=2)
@@ -1202,6 +1251,8 @@ class LogFile(_MetaView):
             self._size = os.fstat(self._file.fileno()).st_size
             self._decoder = _Decoder(self.name)
             self.truncated_at: int | None = None
+            #: warning text when bytes follow the end of a finished log (scan only)
+            self.trailing: str | None = None
             self._counts: dict[int, int] = {}
             if not self._read_summary():
                 self._scan()
@@ -1339,6 +1390,10 @@ class LogFile(_MetaView):
             raise LogFormatError(f"{self.name}: cut at byte {splitter.offset} before the "
                                  f"{METADATA_NAME!r} metadata (no scenario; nothing to read)")
         self._refs = refs
+        splitter.check_end()
+        self.trailing = splitter.trailing()
+        if self.trailing:
+            warnings.warn(LogDamageWarning(self.trailing), stacklevel=4)
         if splitter.state != "done":
             self.truncated_at = splitter.offset
             frames = sum(self._counts.get(cid, 0) for cid, ch in d.channels.items()
@@ -1428,9 +1483,28 @@ class LogFile(_MetaView):
                 return frames[0]  # type: ignore[return-value]
             k -= 1  # t fell between ns-rounded chunk times: look one chunk back
 
+    def verify(self) -> list[str]:
+        """Read every chunk and check its CRC; one line per damaged chunk (empty: all good).
+
+        Reading through the index checks only the chunks a reader asks for; this reads them
+        all (the whole file, one chunk at a time).
+        """
+        problems = []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", LogWarning)
+            for ref in self._refs:
+                try:
+                    self._messages(ref)  # parses the chunk and checks its CRC
+                except LogFormatError as exc:
+                    problems.append(str(exc))
+        return problems
+
     def info(self) -> dict[str, Any]:
-        """Summary for ``slopewatch log info`` (JSON-able)."""
+        """Summary for ``slopewatch log info`` (JSON-able); reads every chunk (:meth:`verify`)."""
         return {
+            "damaged": self.verify(),
+            "unknown_records": self._decoder.unknown_records,
+            "trailing": self.trailing,
             "path": self.name,
             "bytes": self._size,
             "frames": self.frame_count,

@@ -37,11 +37,15 @@ import stat
 from pathlib import Path
 from typing import Iterable, Iterator
 
-__all__ = ["OutputError", "atomic_output", "refuse_overwriting_inputs"]
+__all__ = ["BROKEN_PIPE_MESSAGE", "OutputError", "atomic_output", "refuse_overwriting_inputs", "silence_stdout"]
+
+#: What a command says when the reader of its stdout goes away (``| head``).
+BROKEN_PIPE_MESSAGE = "stdout: the reader closed the pipe; output stopped early"
 
 #: What the commands write into an output folder (figures, tables, reports); a file of these
-#: kinds already in the folder is checked against the inputs.
-WRITTEN_SUFFIXES = frozenset({".png", ".svg", ".parquet", ".md", ".json", ".mcap", ".csv"})
+#: kinds already in the folder is checked against the inputs. Run logs (.mcap) are not: the
+#: run cache names them by a hash, and a log beside its figures is the usual layout.
+WRITTEN_SUFFIXES = frozenset({".png", ".svg", ".parquet", ".md", ".json", ".csv"})
 #: A folder walk stops after this many entries (a report folder holds a few hundred).
 _MAX_WALK = 20_000
 
@@ -137,7 +141,25 @@ def atomic_output(path: PathLike) -> Iterator[Path]:
     try:
         yield tmp
         os.replace(tmp, path)
+    except OSError as exc:  # name the file the user gave, not the temporary one
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        reason = (exc.strerror or str(exc)).replace(str(tmp), str(path))
+        raise OSError(exc.errno, reason, str(path)) from None
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+
+
+def silence_stdout() -> None:
+    """Point stdout at /dev/null after a broken pipe, so the flush at exit cannot fail again
+    (Python would print an 'Exception ignored' block)."""
+    import sys
+
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError, AttributeError):
+        pass
