@@ -30,7 +30,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sim.frame import Contacts, Frame, Particles, ProbeSample  # noqa: E402
-from sim.log import LogWriter, _decode_frame, _encode_frame, follow_log, open_log  # noqa: E402
+from sim.log import LogWriter, follow_log, open_log  # noqa: E402
+from sim.log.format import decode_frame, encode_frame  # noqa: E402
 
 N_PARTICLES, N_CONTACTS = 1637, 4000
 
@@ -69,10 +70,10 @@ def _per_call(fn, n: int) -> float:
 
 
 def bench_codec(frames: list[Frame]) -> dict[str, float]:
-    blobs = [_encode_frame(f) for f in frames]
+    blobs = [encode_frame(f) for f in frames]
     n = len(frames)
-    enc = _per_call(lambda: _encode_frame(frames[0]), n)
-    dec = _per_call(lambda: _decode_frame(blobs[0], "bench"), n)
+    enc = _per_call(lambda: encode_frame(frames[0]), n)
+    dec = _per_call(lambda: decode_frame(blobs[0], "bench"), n)
     return {"arrow_encode_ms": enc * 1e3, "arrow_decode_ms": dec * 1e3,
             "arrow_message_bytes": len(blobs[0])}
 

@@ -19,7 +19,7 @@ _EXPORTS = {
     "Alarm": "detectors", "Detector": "detectors", "JumpDetector": "detectors", "DETECTORS": "detectors",
     "Monitor": "online", "MonitorError": "online", "MetricsEvent": "online", "AlarmEvent": "online",
     "LagEvent": "online", "Summary": "online", "LagMeter": "online", "run": "online",
-    "open_records": "online", "TextSink": "online", "JsonLinesSink": "online",
+    "TextSink": "online", "JsonLinesSink": "online",
     "ParquetSink": "online", "McapSink": "online", "metrics_table": "online",
 }
 

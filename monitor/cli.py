@@ -38,12 +38,12 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
     LOG is a log file (finished, crashed, or with --follow still being written) or - for a
     stream on stdin. Ends with a summary: the alarm time beside the E velocity peak time.
     """
-    from sim.log import LogFormatError
+    from sim.log import LogFormatError, open_records
 
     from .detectors import JumpDetector
     from .network import make_edge_rule
     from .online import (JsonLinesSink, LagMeter, McapSink, Monitor, MonitorError, ParquetSink,
-                         TextSink, open_records, run)
+                         TextSink, run)
     from .regions import RegionError, default_regions, load_regions
 
     if log == "-" and follow:
@@ -57,19 +57,21 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
         layout = load_regions(regions_file) if regions_file else None
         with warnings.catch_warnings():
             warnings.showwarning = show
-            records, scenario = open_records(log, follow=follow, stdin=sys.stdin.buffer,
-                                             stall_timeout=stall_timeout)
-            layout = layout or default_regions(scenario)
-            mon = Monitor(scenario, edge_rule=rule, regions=layout, membership=membership,
-                          watch=[(layout.alarm_region, m) for m in watch] if watch else None,
-                          detector_factory=JumpDetector)
-            out = sys.stdout
-            sinks = [JsonLinesSink(out) if as_json else TextSink(out, region=mon.layout.alarm_region, every=every)]
-            if metrics_out:
-                sinks.append(ParquetSink(metrics_out))
-            if mcap_out:
-                sinks.append(McapSink(mcap_out))
-            run(records, mon, sinks, lag=LagMeter() if (follow or log == "-") else None)
+            reader, scenario = open_records(log, follow=follow, stdin=sys.stdin.buffer,
+                                            stall_timeout=stall_timeout)
+            with reader:
+                layout = layout or default_regions(scenario)
+                mon = Monitor(scenario, edge_rule=rule, regions=layout, membership=membership,
+                              watch=[(layout.alarm_region, m) for m in watch] if watch else None,
+                              detector_factory=JumpDetector)
+                out = sys.stdout
+                sinks = [JsonLinesSink(out) if as_json
+                         else TextSink(out, region=mon.layout.alarm_region, every=every)]
+                if metrics_out:
+                    sinks.append(ParquetSink(metrics_out))
+                if mcap_out:
+                    sinks.append(McapSink(mcap_out))
+                run(reader, mon, sinks, lag=LagMeter() if (follow or log == "-") else None)
     except (LogFormatError, RegionError, MonitorError, ValueError) as exc:
         raise click.ClickException(str(exc)) from None
     except FileNotFoundError as exc:

@@ -26,14 +26,13 @@ Examples
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
-from typing import IO, Any, Protocol, TextIO
+from typing import Any, Protocol, TextIO
 
 import igraph as ig
 import numpy as np
@@ -559,36 +558,3 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
         for sink in sinks:
             sink.close()
 
-
-def open_records(source: str, follow: bool = False, stdin: IO[bytes] | None = None,
-                 stall_timeout: float | None = None, wait_timeout: float | None = None):
-    """Records of a log through :mod:`sim.log` and its scenario.
-
-    Parameters
-    ----------
-    source : str
-        Path of the log, or ``"-"`` for a stream on ``stdin``.
-    follow : bool
-        Follow a log still being written (ends on its end marker or when the writer is gone).
-
-    Returns
-    -------
-    (records, scenario)
-        An iterator of records and the :class:`Scenario` (the default one when the log has
-        no record at all, so there is nothing to monitor).
-    """
-    from sim.log import follow_log, open_log, read_stream
-
-    if source == "-":
-        reader = read_stream(stdin if stdin is not None else sys.stdin.buffer)
-    elif follow:
-        reader = follow_log(source, stall_timeout=stall_timeout, wait_timeout=wait_timeout)
-    else:
-        log = open_log(source)
-        return log.records(), Scenario.from_dict(log.scenario)
-    # followers and streams know the scenario once the first record is out
-    first = next(reader, None)
-    if first is None:
-        scenario = Scenario.from_dict(getattr(reader, "scenario", {}) or {})
-        return iter(()), scenario
-    return itertools.chain([first], reader), Scenario.from_dict(reader.scenario)

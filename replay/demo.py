@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from monitor.online import Monitor, ParquetSink, Summary, TextSink, open_records, run
+from monitor.online import Monitor, ParquetSink, Summary, TextSink, run
+from sim.log import open_records
 
 
 #: how long the monitor waits for the simulator to create the log, s
@@ -87,16 +88,17 @@ def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick",
         echo("monitor attached; zone II metrics as frames arrive (<k> avg degree, C clustering, "
              "L avg shortest path):")
         try:
-            records, log_scenario = open_records(str(log_path), follow=True, wait_timeout=_WAIT_FOR_LOG_S)
+            reader, log_scenario = open_records(log_path, follow=True, wait_timeout=_WAIT_FOR_LOG_S)
         except FileNotFoundError:
-            records = None
-        if records is not None:
-            mon = Monitor(log_scenario)
-            summary = run(records, mon, [TextSink(stream, region=mon.layout.alarm_region, every=every),
-                                         ParquetSink(metrics_path)])
+            reader = None
+        if reader is not None:
+            with reader:
+                mon = Monitor(log_scenario)
+                summary = run(reader, mon, [TextSink(stream, region=mon.layout.alarm_region, every=every),
+                                            ParquetSink(metrics_path)])
     finally:
         _, err = child.communicate()
-    if child.returncode != 0 or records is None:
+    if child.returncode != 0 or reader is None:
         last = (err.decode(errors="replace").strip().splitlines() or ["(no message)"])[-1]
         raise RuntimeError(f"the simulator failed (exit {child.returncode}): {last}")
 

@@ -27,13 +27,13 @@ def default_runs_dir() -> Path:
 
 def simulator_fingerprint() -> str:
     """Hash of the code that makes a log: the physics (:func:`sim.packing.source_fingerprint`)
-    plus the run loop, the frame contract and the log format."""
+    plus the run loop, the frame contract and the log format (its writing half)."""
     import sim
     from sim.packing import code_text, source_fingerprint
 
     root = Path(sim.__file__).parent
     h = hashlib.sha256(source_fingerprint().encode())
-    for name in ("run.py", "frame.py", "log.py", "__init__.py"):
+    for name in ("run.py", "frame.py", "log/format.py", "log/writer.py", "__init__.py"):
         h.update(name.encode())
         h.update(code_text(root / name))
     return h.hexdigest()[:12]

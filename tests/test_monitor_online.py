@@ -13,10 +13,11 @@ from monitor.detectors import JumpDetector
 from monitor.metrics import networkx_metrics
 from monitor.network import make_edge_rule
 from monitor.online import (AlarmEvent, JsonLinesSink, LagMeter, McapSink, MetricsEvent, Monitor,
-                            MonitorError, ParquetSink, TextSink, open_records, run)
+                            MonitorError, ParquetSink, TextSink, run)
 from monitor.synthetic import crack_run, hex_pile_frame, write_crack_log
 from sim.frame import Frame, ProbeSample, RunEnd
 from sim.scenario import load_scenario
+from sim.log import open_records
 
 FRAMES, CRACK = 40, 28
 
@@ -236,9 +237,10 @@ def events_json(lines):
 
 
 def test_offline_file_stream_and_live_follow_are_identical(scenario, log_path, tmp_path):
-    def monitored(records, scen):
+    def monitored(reader, scen):
         buf = io.StringIO()
-        run(records, Monitor(scen), [JsonLinesSink(buf)])
+        with reader:
+            run(reader, Monitor(scen), [JsonLinesSink(buf)])
         return events_json(buf.getvalue())
 
     offline = monitored(*open_records(str(log_path)))
@@ -248,9 +250,10 @@ def test_offline_file_stream_and_live_follow_are_identical(scenario, log_path, t
     writer = subprocess.Popen([sys.executable, "-m", "monitor.synthetic", str(live_path), "0.005",
                                str(FRAMES), str(CRACK)], stderr=subprocess.DEVNULL)
     try:
-        records, scen = open_records(str(live_path), follow=True, wait_timeout=30)
+        reader, scen = open_records(live_path, follow=True, wait_timeout=30)
         buf = io.StringIO()
-        run(records, Monitor(scen), [JsonLinesSink(buf)], lag=LagMeter())
+        with reader:
+            run(reader, Monitor(scen), [JsonLinesSink(buf)], lag=LagMeter())
     finally:
         assert writer.wait(timeout=60) == 0
     live = events_json(buf.getvalue())
@@ -262,7 +265,7 @@ def test_offline_file_stream_and_live_follow_are_identical(scenario, log_path, t
 
 
 def test_monitoring_a_log_never_imports_numba(log_path):
-    code = ("import sys; from monitor.online import Monitor, open_records, run; "
+    code = ("import sys; from monitor.online import Monitor, run; from sim.log import open_records; "
             "import itertools; "
             f"records, s = open_records({str(log_path)!r}); run(itertools.islice(records, 8), Monitor(s)); "
             "print('numba' in sys.modules)")

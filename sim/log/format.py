@@ -1,0 +1,294 @@
+"""The log format: names, record channels, their JSON schemas, and the Arrow frame codec.
+
+Everything a reader and a writer must agree on lives here, and nothing else: no file, stream
+or MCAP record handling (that is :mod:`sim.log.writer` and :mod:`sim.log.parser`). The
+layout of a log is described in ``docs/log-format.md``; in short:
+
+* a Header, then a Metadata record ``"slopewatch"`` (``format_version``, ``code_version``,
+  ``scenario`` as JSON) and an Attachment ``scenario.json``, written before any message;
+* channel ``/frames``: one message per frame, an Arrow IPC stream holding one row whose list
+  columns are the particle and contact arrays of :mod:`sim.frame`;
+* JSON channels with jsonschema schemas: ``/probe_e``, ``/plate``, ``/bond_breaks``,
+  ``/bonds`` and the end-of-run marker ``/run_end``;
+* ``log_time`` = ``publish_time`` = simulated time in integer ns (0 for t < 0); no wall clock
+  anywhere, so the same records give the same bytes.
+
+Examples
+--------
+>>> import numpy as np
+>>> from sim.frame import Contacts, Frame, Particles
+>>> p = Particles.from_arrays(id=[0, 1], x=[0.0, 0.003], y=[0.0, 0.0], vx=[0, 0], vy=[0, 0],
+...                           omega=[0, 0], radius=[0.0015, 0.0015])
+>>> c = Contacts.from_arrays(i=[0], j=[1], fn=[2.0], fn_contact=[2.0], fn_bond=[0.0],
+...                          ft=[0.1], bonded=[1])
+>>> frame = decode_frame(encode_frame(Frame(3, 0.25, p, c)), "doc")
+>>> frame.index, frame.t, frame.contacts.fn.tolist()
+(3, 0.25, [2.0])
+>>> log_time_ns(-0.1), log_time_ns(0.25)
+(0, 250000000)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from typing import Any, Callable
+
+import numpy as np
+import pyarrow as pa
+
+from .. import LOG_FORMAT_VERSION
+from ..frame import (
+    CONTACT_FIELDS,
+    PARTICLE_FIELDS,
+    BondBreak,
+    BondCount,
+    Contacts,
+    Frame,
+    Particles,
+    PlateSample,
+    ProbeSample,
+    Record,
+    RunEnd,
+)
+
+__all__ = [
+    "ARROW_ENCODING", "FRAME_SCHEMA", "FRAME_SCHEMA_NAME", "FRAME_TOPIC", "LOG_FORMAT_VERSION",
+    "MAGIC", "MAX_RECORD_BYTES", "METADATA_NAME", "READ_PIECE", "RUN_END_TOPIC", "SCALAR_CHANNELS",
+    "SCENARIO_ATTACHMENT", "TOPICS", "TOPIC_CLASS", "LogFormatError", "LogTruncatedWarning",
+    "decode_frame", "decode_scalar", "encode_frame", "json_bytes", "json_safe", "json_schema",
+    "log_time_ns", "scalar_schema_name", "RawMessage",
+]
+
+MAGIC = b"\x89MCAP0\r\n"
+METADATA_NAME = "slopewatch"
+SCENARIO_ATTACHMENT = "scenario.json"
+FRAME_TOPIC = "/frames"
+#: schema/message encoding of /frames: each message is a complete Arrow IPC stream
+#: (schema + one record batch); the Schema record's data is the serialized Arrow schema.
+ARROW_ENCODING = "arrow"
+FRAME_SCHEMA_NAME = "slopewatch.Frame"
+#: no record of ours comes near this; a larger length field means a corrupt file
+MAX_RECORD_BYTES = 1 << 30
+READ_PIECE = 1 << 20
+
+
+class LogFormatError(ValueError):
+    """A file is not a slopewatch log, or is corrupt; the message names the file and offset."""
+
+
+class LogTruncatedWarning(UserWarning):
+    """A log ends early (crashed or cut-off writer); says how many frames were read and where."""
+
+
+# --- scalar channels: topic, record class, field descriptions (units) for the jsonschema ---
+
+SCALAR_CHANNELS: dict[type, tuple[str, dict[str, str]]] = {
+    ProbeSample: ("/probe_e", {
+        "t": "simulated time, s",
+        "vx": "mean x velocity of the particles near point E, m/s",
+        "vy": "mean y velocity of the particles near point E, m/s",
+        "n": "number of particles averaged",
+    }),
+    PlateSample: ("/plate", {
+        "t": "simulated time, s",
+        "x": "x of the plate centre, m",
+        "y": "y of the plate bottom, m",
+        "fx": "x force of the soil on the plate, N",
+        "fy": "y force of the soil on the plate, N (> 0 pushes the plate up)",
+    }),
+    BondBreak: ("/bond_breaks", {
+        "t": "simulated time of the break, s",
+        "i": "particle id (i < j)",
+        "j": "particle id",
+        "mode": "failure mode: tension or shear",
+        "x": "x of the bond centre, m",
+        "y": "y of the bond centre, m",
+    }),
+    BondCount: ("/bonds", {
+        "t": "simulated time, s",
+        "intact": "intact bonds",
+        "broken_tension": "bonds broken in tension so far",
+        "broken_shear": "bonds broken in shear so far",
+    }),
+    RunEnd: ("/run_end", {
+        "t": "simulated time at the end of the run, s",
+        "frames": "frames written",
+        "status": "finished or error",
+        "message": "why the run ended early (empty when finished)",
+    }),
+}
+TOPIC_CLASS = {topic: cls for cls, (topic, _) in SCALAR_CHANNELS.items()}
+RUN_END_TOPIC = SCALAR_CHANNELS[RunEnd][0]
+TOPICS = (FRAME_TOPIC, *(topic for topic, _ in SCALAR_CHANNELS.values()))
+_JSON_TYPES = {"float": "number", "int": "integer", "str": "string"}
+_CASTS: dict[str, Callable[[Any], Any]] = {"float": float, "int": int, "str": str}
+
+
+def json_schema(cls: type) -> dict[str, Any]:
+    """jsonschema of a scalar record class (floats may be null: NaN/inf are stored as null)."""
+    _, docs = SCALAR_CHANNELS[cls]
+    props: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        kind = _JSON_TYPES[str(f.type)]
+        prop: dict[str, Any] = {"type": [kind, "null"] if kind == "number" else kind,
+                                "description": docs[f.name]}
+        if cls is BondBreak and f.name == "mode":
+            prop["enum"] = ["tension", "shear"]
+        props[f.name] = prop
+    return {"title": scalar_schema_name(cls), "type": "object", "properties": props,
+            "required": [f.name for f in dataclasses.fields(cls)]}
+
+
+def json_safe(value: Any) -> Any:
+    # JSON has no NaN/inf (Foxglove rejects them): store them as null.
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def json_bytes(payload: Any) -> bytes:
+    return json.dumps(json_safe(payload), separators=(",", ":"), allow_nan=False).encode()
+
+
+def decode_scalar(cls: type, data: bytes | memoryview, where: str) -> Record:
+    try:
+        obj = json.loads(bytes(data))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise LogFormatError(f"{where}: invalid JSON ({exc.msg if hasattr(exc, 'msg') else exc})") from None
+    if not isinstance(obj, dict):
+        raise LogFormatError(f"{where}: JSON message is not an object")
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in obj:
+            if f.default is not dataclasses.MISSING:
+                continue
+            raise LogFormatError(f"{where}: {SCALAR_CHANNELS[cls][0]} message lacks field {f.name!r}")
+        value = obj[f.name]
+        kind = str(f.type)
+        try:
+            kwargs[f.name] = math.nan if (value is None and kind == "float") else _CASTS[kind](value)
+        except (TypeError, ValueError):
+            raise LogFormatError(f"{where}: {SCALAR_CHANNELS[cls][0]} field {f.name!r} = {value!r} "
+                                 f"is not a {kind}") from None
+    return cls(**kwargs)
+
+
+# --- frames as Arrow IPC ----------------------------------------------------------------
+
+_P_COLS = {f"p_{k}": (k, dt) for k, dt in PARTICLE_FIELDS.items()}
+_C_COLS = {f"c_{k}": (k, dt) for k, dt in CONTACT_FIELDS.items()}
+_RESERVED = {"index", "t", *_P_COLS, *_C_COLS}
+
+
+def _frame_schema() -> pa.Schema:
+    fields = [pa.field("index", pa.int64(), nullable=False), pa.field("t", pa.float64(), nullable=False)]
+    for cols in (_P_COLS, _C_COLS):
+        for name, (_, dt) in cols.items():
+            fields.append(pa.field(name, pa.list_(pa.from_numpy_dtype(dt)), nullable=False))
+    return pa.schema(fields)
+
+
+FRAME_SCHEMA = _frame_schema()
+
+
+def _list_column(values: np.ndarray) -> pa.ListArray:
+    offsets = pa.array([0, values.shape[0]], pa.int32())
+    return pa.ListArray.from_arrays(offsets, pa.array(values))
+
+
+def encode_frame(frame: Frame) -> pa.Buffer:
+    """One Frame -> an Arrow IPC stream with one row (see the module docstring)."""
+    arrays = [pa.array([int(frame.index)], pa.int64()), pa.array([float(frame.t)], pa.float64())]
+    arrays += [_list_column(getattr(frame.particles, k)) for k, _ in _P_COLS.values()]
+    arrays += [_list_column(getattr(frame.contacts, k)) for k, _ in _C_COLS.values()]
+    schema = FRAME_SCHEMA
+    for name, value in frame.extra.items():
+        if name in _RESERVED:
+            raise ValueError(f"frame.extra: {name!r} is a reserved column name")
+        value = np.ascontiguousarray(value)
+        if value.ndim != 1:
+            raise ValueError(f"frame.extra[{name!r}] must be a 1-D array, got shape {value.shape}")
+        column = _list_column(value)
+        arrays.append(column)
+        schema = schema.append(pa.field(name, column.type, nullable=False))
+    batch = pa.RecordBatch.from_arrays(arrays, schema=schema)
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, schema) as ipc:
+        ipc.write_batch(batch)
+    return sink.getvalue()
+
+
+def _column_numpy(column: pa.Array) -> np.ndarray:
+    if pa.types.is_list(column.type) or pa.types.is_large_list(column.type):
+        # the values of the (one) row; reading the offsets ourselves is 5x cheaper than flatten()
+        width = np.int32 if pa.types.is_list(column.type) else np.int64
+        offsets = np.frombuffer(column.buffers()[1], width)
+        start, stop = int(offsets[column.offset]), int(offsets[column.offset + len(column)])
+        column = column.values.slice(start, stop - start)
+    try:
+        return column.to_numpy(zero_copy_only=True)
+    except pa.ArrowInvalid:  # nulls or a type numpy cannot view (e.g. bool): copy
+        return column.to_numpy(zero_copy_only=False)
+
+
+def decode_frame(data: bytes | memoryview, where: str) -> Frame:
+    """Arrow IPC message -> Frame; arrays are read-only zero-copy views where possible."""
+    view = memoryview(data)
+    if np.frombuffer(view, np.uint8, count=min(1, len(view))).ctypes.data % 8:
+        view = memoryview(bytes(view))  # Arrow buffers must be 8-byte aligned to view them
+    try:
+        batch = pa.ipc.open_stream(pa.py_buffer(view)).read_next_batch()
+        if batch.num_rows != 1:
+            raise LogFormatError(f"{where}: frame message has {batch.num_rows} rows, expected 1")
+        names = batch.schema.names
+        missing = [n for n in ("index", "t", *_P_COLS, *_C_COLS) if n not in names]
+        if missing:
+            raise LogFormatError(f"{where}: frame message lacks column(s) {', '.join(missing)}")
+        columns = {n: batch.column(k) for k, n in enumerate(names)}
+        particles = {field: _column_numpy(columns[n]) for n, (field, _) in _P_COLS.items()}
+        contacts = {field: _column_numpy(columns[n]) for n, (field, _) in _C_COLS.items()}
+        extra = {n: _column_numpy(c) for n, c in columns.items() if n not in _RESERVED}
+        return Frame(index=int(columns["index"][0].as_py()), t=float(columns["t"][0].as_py()),
+                     particles=Particles.from_arrays(**particles),
+                     contacts=Contacts.from_arrays(**contacts), extra=extra)
+    except (pa.ArrowException, ValueError, TypeError) as exc:
+        if isinstance(exc, LogFormatError):
+            raise
+        raise LogFormatError(f"{where}: bad frame message ({str(exc).splitlines()[0]})") from None
+
+
+
+
+def scalar_schema_name(cls: type) -> str:
+    """Schema name of a scalar channel, e.g. ``slopewatch.ProbeSample``."""
+    return f"slopewatch.{cls.__name__}"
+
+
+def log_time_ns(t: float) -> int:
+    """Simulated time (s) -> MCAP log_time (uint64 ns); t < 0 (settling) clamps to 0."""
+    if not math.isfinite(t):
+        raise ValueError(f"record time must be finite, got {t!r}")
+    return max(0, round(t * 1e9))
+
+
+@dataclasses.dataclass(frozen=True)
+class RawMessage:
+    """One message as stored: its topic, MCAP ``log_time`` (ns) and undecoded payload.
+
+    :meth:`sim.log.LogFile.raw_messages` gives these and :meth:`sim.log.LogWriter.write_raw`
+    copies them byte for byte (recovery), without decoding and re-encoding the frames.
+    """
+
+    topic: str
+    log_time: int
+    data: bytes | memoryview
