@@ -68,36 +68,48 @@ def polygon_area(poly: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
-def _orient(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> float:
-    return float((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
+def _orient(p: np.ndarray, q: np.ndarray, r: np.ndarray, tol: float) -> int:
+    """Which side of p->q the point r is on: 1, -1, or 0 within ``tol`` (twice an area, m^2)."""
+    v = float((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
+    return 0 if abs(v) <= tol else (1 if v > 0 else -1)
 
 
-def _on_segment(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> bool:
-    """r (collinear with p-q) lies within the segment's bounding box."""
-    return bool(min(p[0], q[0]) <= r[0] <= max(p[0], q[0]) and min(p[1], q[1]) <= r[1] <= max(p[1], q[1]))
+def _on_segment(p: np.ndarray, q: np.ndarray, r: np.ndarray, tol: float) -> bool:
+    """r (collinear with p-q) lies within the segment's bounding box, give or take ``tol`` (m)."""
+    return bool(min(p[0], q[0]) - tol <= r[0] <= max(p[0], q[0]) + tol
+                and min(p[1], q[1]) - tol <= r[1] <= max(p[1], q[1]) + tol)
 
 
-def _segments_meet(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> bool:
-    o1, o2, o3, o4 = _orient(a, b, c), _orient(a, b, d), _orient(c, d, a), _orient(c, d, b)
-    if ((o1 > 0) != (o2 > 0)) and ((o3 > 0) != (o4 > 0)) and o1 and o2 and o3 and o4:
+def _segments_meet(a, b, c, d, tol_area: float, tol_len: float) -> bool:
+    o1, o2 = _orient(a, b, c, tol_area), _orient(a, b, d, tol_area)
+    o3, o4 = _orient(c, d, a, tol_area), _orient(c, d, b, tol_area)
+    if o1 * o2 < 0 and o3 * o4 < 0:
         return True
-    return ((o1 == 0 and _on_segment(a, b, c)) or (o2 == 0 and _on_segment(a, b, d))
-            or (o3 == 0 and _on_segment(c, d, a)) or (o4 == 0 and _on_segment(c, d, b)))
+    return ((o1 == 0 and _on_segment(a, b, c, tol_len)) or (o2 == 0 and _on_segment(a, b, d, tol_len))
+            or (o3 == 0 and _on_segment(c, d, a, tol_len)) or (o4 == 0 and _on_segment(c, d, b, tol_len)))
+
+
+#: Vertices closer than this fraction of the polygon's extent count as touching: the verdict
+#: must not depend on rounding (or on which vertex the outline starts at).
+_TOUCH = 1e-9
 
 
 def self_intersection(poly: np.ndarray) -> tuple[int, int] | None:
     """The first pair of edges (k, m) that cross or touch, None for a simple polygon.
 
     Edge k runs from vertex k to vertex k+1; neighbouring edges share a vertex and are not
-    compared. O(K^2): region outlines have a handful of vertices.
+    compared. Distances below ``_TOUCH`` times the polygon's extent count as touching. O(K^2):
+    region outlines have a handful of vertices.
     """
     k_max = len(poly)
+    span = float(np.ptp(poly, axis=0).max()) if k_max else 0.0
+    tol_len, tol_area = _TOUCH * span, _TOUCH * span * span
     for k in range(k_max):
         a, b = poly[k], poly[(k + 1) % k_max]
         for m in range(k + 2, k_max):
             if k == 0 and m == k_max - 1:
                 continue  # the closing edge shares vertex 0 with edge 0
-            if _segments_meet(a, b, poly[m], poly[(m + 1) % k_max]):
+            if _segments_meet(a, b, poly[m], poly[(m + 1) % k_max], tol_area, tol_len):
                 return k, m
     return None
 
@@ -114,8 +126,12 @@ class Region:
         if poly.ndim != 2 or poly.shape[1] != 2 or poly.shape[0] < 3 or not np.isfinite(poly).all():
             raise RegionError(f"region {self.name!r}: polygon needs >= 3 finite (x, y) vertices")
         span = float(np.ptp(poly, axis=0).max())
-        if not abs(polygon_area(poly)) > 1e-9 * span * span:
+        if not abs(polygon_area(poly)) > _TOUCH * span * span:
             raise RegionError(f"region {self.name!r}: polygon has no area (its vertices are on a line or repeat)")
+        step = np.hypot(*(np.roll(poly, -1, axis=0) - poly).T)
+        if (step <= _TOUCH * span).any():
+            k = int(np.flatnonzero(step <= _TOUCH * span)[0])
+            raise RegionError(f"region {self.name!r}: polygon vertex {(k + 1) % len(poly) + 1} repeats vertex {k + 1}")
         crossing = self_intersection(poly)
         if crossing is not None:
             a, b = crossing
@@ -140,7 +156,8 @@ class Region:
             if ya == yb:
                 continue  # a horizontal edge never crosses the ray
             straddles = (ya > y) != (yb > y)
-            x_cross = (xb - xa) * (y - ya) / (yb - ya) + xa
+            with np.errstate(over="ignore"):  # a nearly horizontal edge: x_cross -> +-inf is right
+                x_cross = (xb - xa) * (y - ya) / (yb - ya) + xa
             inside ^= straddles & (x < x_cross)
         return inside
 

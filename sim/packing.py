@@ -568,8 +568,6 @@ def _load_cached(path: Path, key: str) -> PackedPile | None:
         pile = PackedPile.load(path)
         if pile.key != key:
             raise ValueError(f"it holds pile {pile.key}, not {key}")
-        if not {"positions", "radii"} <= set(pile.state):
-            raise ValueError("it lacks the grain positions")
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         warnings.warn(PileCacheWarning(f"{path}: unreadable cached pile ({reason}); rebuilding it"), stacklevel=3)

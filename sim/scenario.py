@@ -365,9 +365,10 @@ class Scenario:
             if not isinstance(key, str) or not _SAFE_POSITION.fullmatch(key):
                 raise ScenarioError(f"{source}: plate position name {key!r} must be 1-16 letters, digits, "
                                     "'_' or '-' (it names cache files)")
-        if self.plate.position is not None and self.plate.position not in self.plate.positions:
-            raise ScenarioError(f"{source}: plate.position {self.plate.position!r} is not one of the "
-                                f"named positions {sorted(self.plate.positions)}")
+        if self.plate.position is not None and not (isinstance(self.plate.position, str)
+                                                    and _SAFE_POSITION.fullmatch(self.plate.position)):
+            raise ScenarioError(f"{source}: plate.position {self.plate.position!r} must be 1-16 letters, "
+                                "digits, '_' or '-' (it names cache files)")
         for name, ok, why in checks:
             if not ok or (isinstance(ok, float) and math.isnan(ok)):
                 raise ScenarioError(f"{source}: {name} {why}")
