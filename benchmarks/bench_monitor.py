@@ -141,7 +141,7 @@ def latency(frames: int, crack: int, pace: float) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "live.mcap"
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        mon = subprocess.Popen([sys.executable, "-m", "replay.cli", "monitor", str(path), "--follow", "--json"],
+        mon = subprocess.Popen([sys.executable, "-m", "slopewatch", "monitor", str(path), "--follow", "--json"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=root, env=env)
         time.sleep(1.0)  # let the monitor import and start waiting for the file
         writer = subprocess.Popen([sys.executable, "-m", "monitor.synthetic", str(path), str(pace), str(frames),

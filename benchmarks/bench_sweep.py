@@ -41,7 +41,7 @@ def main() -> None:
     from sim.packing import load_or_build_pile
     from sim.scenario import load_scenario
 
-    from replay.sweep import load_sweep, run_sweep
+    from replay.studies.sweep import load_sweep, run_sweep
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -38,9 +38,9 @@ GRID = {"threshold": (4.0, 6.0, 8.0), "hold": (2, 3, 5), "warmup": (5, 10), "min
 
 
 def runs(seeds, xs_mm, workers):
-    from replay.execute import executor
-    from replay.runs import ensure_runs
-    from replay.validate import REST, position_scenarios
+    from replay.studies.batch import executor
+    from replay.studies.batch import ensure_runs
+    from replay.studies.validate import REST, position_scenarios
     from sim.packing import load_or_build_pile
     from sim.scenario import load_scenario
 
@@ -61,7 +61,7 @@ def series(outcome):
     sel = [k for k, name in enumerate(m["region"]) if name == "II"]
     t = np.array([m["t"][k] for k in sel])
     v = np.array([m["avg_shortest_path"][k] for k in sel], dtype=float)
-    j = r.to_json()
+    j = r.to_dict()
     burst = j["break_burst_time_s"]
     if r.scenario.plate.speed == 0.0 or burst is None:
         truth = "quiet"

@@ -168,7 +168,7 @@ def main() -> None:
 
     from sim.packing import PackedPile, load_or_build_pile
     from sim.run import run_scenario
-    from sim.scenario import load_scenario
+    from sim.scenario import load_scenario, plate_override
 
     base = apply_settings(load_scenario(args.scenario).with_overrides(
         seed=args.seed, duration=args.duration, frame_interval=args.frame_interval), args.set)
@@ -180,7 +180,7 @@ def main() -> None:
     args.out_dir.mkdir(parents=True, exist_ok=True)
     tag = "_".join(s.replace("=", "").replace(".", "") for s in args.set) or "base"
     for pos in args.positions:
-        s = base.with_overrides(plate_position=pos)
+        s = base.with_overrides(**plate_override(pos))
         log_path = args.out_dir / f"{args.scenario}-{tag}-{pos}.mcap"
         w = time.perf_counter()
         if args.analyse_only:

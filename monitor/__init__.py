@@ -17,6 +17,7 @@ _EXPORTS = {
     "NetworkMetrics": "metrics", "METRIC_NAMES": "metrics", "graph_metrics": "metrics",
     "networkx_metrics": "metrics",
     "Alarm": "detectors", "Detector": "detectors", "JumpDetector": "detectors", "DETECTORS": "detectors",
+    "make_detector": "detectors", "DEFAULT_DETECTOR": "detectors",
     "Monitor": "online", "MonitorError": "online", "MetricsEvent": "online", "AlarmEvent": "online",
     "LagEvent": "online", "Summary": "online", "LagMeter": "online", "run": "online",
     "TextSink": "online", "JsonLinesSink": "online",

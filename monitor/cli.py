@@ -6,16 +6,18 @@ The library is imported inside the command body so ``--help`` stays instant.
 from __future__ import annotations
 
 import sys
-import warnings
 
 import click
+
+from sim.cli_options import cli_errors
 
 
 @click.command()
 @click.argument("log", metavar="LOG|-")
 @click.option("--follow", is_flag=True, help="Attach to a log still being written; end on its end "
               "marker or when the writer is gone.")
-@click.option("--json", "as_json", is_flag=True, help="JSON lines (type = metrics, alarm, lag, summary).")
+@click.option("--json", "as_json", is_flag=True,
+              help="JSON lines, one object per event (type = metrics, alarm, lag, summary).")
 @click.option("--metrics-out", type=click.Path(dir_okay=False), help="Write all metrics to this Parquet file.")
 @click.option("--mcap-out", type=click.Path(dir_okay=False), help="Write metrics and alarms as JSON MCAP channels.")
 @click.option("--edge-rule", default="persistent", show_default=True,
@@ -27,12 +29,14 @@ import click
 @click.option("--watch", "watch", multiple=True, metavar="METRIC",
               help="Metric(s) of the alarm region the detector watches (repeatable; the first is the "
                    "summary's alarm). Default avg_shortest_path; e.g. --watch avg_shortest_path --watch efficiency.")
+@click.option("--detector", default="jump", show_default=True, metavar="NAME",
+              help="Detector on the watched metric(s), by its name in monitor.detectors.DETECTORS.")
 @click.option("--every", type=click.IntRange(min=1), default=1, show_default=True,
               help="Text output: print the alarm region's metrics every N frames.")
 @click.option("--stall-timeout", type=click.FloatRange(min=0, min_open=True), default=None,
               help="--follow: give up when the log has not grown for this many seconds.")
 def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file, membership, watch,
-            every, stall_timeout):
+            detector, every, stall_timeout):
     """Follow a frame log, print force-chain metrics and raise the instability alarm.
 
     LOG is a log file (finished, crashed, or with --follow still being written) or - for a
@@ -40,44 +44,25 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
     """
     from sim.log import LogFormatError, open_records
 
-    from .detectors import JumpDetector
     from .network import make_edge_rule
-    from .online import (JsonLinesSink, LagMeter, McapSink, Monitor, MonitorError, ParquetSink,
-                         TextSink, run)
+    from .online import JsonLinesSink, LagMeter, McapSink, Monitor, MonitorError, ParquetSink, TextSink, run
     from .regions import RegionError, default_regions, load_regions
 
     if log == "-" and follow:
         raise click.UsageError("--follow needs a file; a stream on stdin is followed anyway")
-
-    def show(message, category, filename, lineno, file=None, line=None):
-        click.echo(f"warning: {message}", err=True)
-
-    try:
+    with cli_errors(LogFormatError, RegionError, MonitorError):
         rule = make_edge_rule(edge_rule)
         layout = load_regions(regions_file) if regions_file else None
-        with warnings.catch_warnings():
-            warnings.showwarning = show
-            reader, scenario = open_records(log, follow=follow, stdin=sys.stdin.buffer,
-                                            stall_timeout=stall_timeout)
-            with reader:
-                layout = layout or default_regions(scenario)
-                mon = Monitor(scenario, edge_rule=rule, regions=layout, membership=membership,
-                              watch=[(layout.alarm_region, m) for m in watch] if watch else None,
-                              detector_factory=JumpDetector)
-                out = sys.stdout
-                sinks = [JsonLinesSink(out) if as_json
-                         else TextSink(out, region=mon.layout.alarm_region, every=every)]
-                if metrics_out:
-                    sinks.append(ParquetSink(metrics_out))
-                if mcap_out:
-                    sinks.append(McapSink(mcap_out))
-                run(reader, mon, sinks, lag=LagMeter() if (follow or log == "-") else None)
-    except (LogFormatError, RegionError, MonitorError, ValueError) as exc:
-        raise click.ClickException(str(exc)) from None
-    except FileNotFoundError as exc:
-        name = exc.filename or log
-        raise click.ClickException(f"{name}: no such log file") from None
-    except BrokenPipeError:  # pragma: no cover - e.g. `| head`
-        sys.exit(0)
-    except OSError as exc:
-        raise click.ClickException(f"{exc.filename or log}: {exc.strerror or exc}") from None
+        reader, scenario = open_records(log, follow=follow, stdin=sys.stdin.buffer, stall_timeout=stall_timeout)
+        with reader:
+            layout = layout or default_regions(scenario)
+            mon = Monitor(scenario, edge_rule=rule, regions=layout, membership=membership,
+                          watch=[(layout.alarm_region, m) for m in watch] if watch else None,
+                          detector_factory=detector)
+            out = sys.stdout
+            sinks = [JsonLinesSink(out) if as_json else TextSink(out, region=mon.layout.alarm_region, every=every)]
+            if metrics_out:
+                sinks.append(ParquetSink(metrics_out))
+            if mcap_out:
+                sinks.append(McapSink(mcap_out))
+            run(reader, mon, sinks, lag=LagMeter() if (follow or log == "-") else None)

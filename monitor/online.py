@@ -40,7 +40,7 @@ import numpy as np
 from sim.frame import BondBreak, BondCount, Frame, ProbeSample, RunEnd
 from sim.scenario import Scenario
 
-from .detectors import Alarm, Detector, JumpDetector
+from .detectors import DEFAULT_DETECTOR, DETECTORS, Alarm, Detector
 from .metrics import METRIC_NAMES, NetworkMetrics, graph_metrics
 from .network import DEFAULT_EDGE_RULE, EdgeRule, make_edge_rule
 from .regions import Membership, RegionLayout, default_regions
@@ -168,15 +168,20 @@ class Monitor:
     watch : sequence of (region, metric), optional
         What the detectors watch; default the layout's alarm region's ``avg_shortest_path``.
         The first entry is the summary's alarm.
-    detector_factory : callable returning a Detector
-        Called once per watched series; default :class:`JumpDetector` with its defaults.
+    detector_factory : str or callable returning a Detector
+        A registered detector name (:data:`monitor.detectors.DETECTORS`, default ``"jump"``:
+        :class:`JumpDetector` with its defaults) or a callable, called once per watched series.
     """
 
     def __init__(self, scenario: Scenario, edge_rule: str | EdgeRule = DEFAULT_EDGE_RULE,
                  regions: RegionLayout | None = None, membership: str = "initial",
                  watch: Iterable[tuple[str, str]] | None = None,
-                 detector_factory: Callable[[], Detector] = JumpDetector):
+                 detector_factory: str | Callable[[], Detector] = DEFAULT_DETECTOR):
         self.scenario = scenario
+        if isinstance(detector_factory, str):
+            if detector_factory not in DETECTORS:
+                raise MonitorError(f"detector {detector_factory!r} is not one of {', '.join(DETECTORS)}")
+            detector_factory = DETECTORS[detector_factory]
         self.edge_rule = make_edge_rule(edge_rule) if isinstance(edge_rule, str) else edge_rule
         self.layout = regions if regions is not None else default_regions(scenario)
         self.membership = Membership(self.layout, membership)
@@ -212,16 +217,16 @@ class Monitor:
         return tuple(self._alarms)
 
     def process(self, record) -> list[Event]:
-        """Consume one record; return the events it caused (see :meth:`events`)."""
-        return list(self.events(record))
-
-    def events(self, record) -> Iterator[Event]:
-        """Consume one record and yield its events as they are computed.
+        """Consume one record; return the events it caused.
 
         For a frame: the metrics of the watched region(s) first, then any alarm, then the
-        metrics of the other regions in layout order -- so a live sink can print an alarm
-        before the rest of the frame's regions are computed (that is the alarm latency).
+        metrics of the other regions in layout order. :func:`run` hands the events to its
+        sinks one by one as they are computed, so a live sink prints an alarm before the rest
+        of the frame's regions are computed (that is the alarm latency).
         """
+        return list(self._events(record))
+
+    def _events(self, record) -> Iterator[Event]:
         if isinstance(record, Frame):
             yield from self._frame(record)
             return
@@ -542,7 +547,7 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
             if lag is not None and isinstance(record, Frame):
                 now = time.monotonic()
                 lag.arrived(record, now - fetch, now)
-            for event in monitor.events(record):
+            for event in monitor._events(record):  # streamed: see Monitor.process
                 for sink in sinks:
                     sink.write(event)
             if lag is not None and isinstance(record, Frame):

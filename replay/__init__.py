@@ -1,1 +1,10 @@
-"""slopewatch.replay: offline replay, the paper's figures, validation, strength reduction, sweeps."""
+"""slopewatch.replay: a log replayed through the monitor, the macro response, and the figures.
+
+* :mod:`.session` -- :func:`replay_log` (the same monitor code as a live run);
+* :mod:`.summary` -- :class:`RunSummary`, the one result schema of a run;
+* :mod:`.response` -- E probe series, slip and crack surfaces, bond-break bursts (pure numpy);
+* :mod:`.figures` -- figure panels, each drawing into an ``ax``;
+* :mod:`.report` -- every figure set (one run, comparisons, demo, srm, sweep);
+* :mod:`.studies` -- validate, srm, sweep and their batch plumbing;
+* :mod:`.cli` -- the ``replay`` command.
+"""

@@ -1,71 +1,61 @@
-"""The ``slopewatch`` command: one click group whose subcommands live beside their libraries.
+"""``slopewatch replay``: a thin click wrapper over :func:`replay.session.replay_log`.
 
-Subcommands are imported only when they run (numba and matplotlib are slow to import), so
-``slopewatch --help`` is instant. Each subcommand is a thin wrapper over a library function.
+The library is imported inside the command body so ``--help`` stays instant.
 """
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
+import json
+from pathlib import Path
 
 import click
 
-# name -> "module:attribute" of a click command; each module imports heavy code lazily too.
-SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("replay.commands:demo", "Run the built-in demo: simulate a slope, monitor it live, alarm."),
-    "sim": ("sim.cli:sim", "Build slope piles and run the DEM (publishes a frame log)."),
-    "log": ("sim.cli_log:log", "Inspect, export and recover frame logs."),
-    "monitor": ("monitor.cli:monitor", "Follow a frame log and raise the instability alarm."),
-    "replay": ("replay.commands:replay", "Replay a finished or crashed log through the monitor."),
-    "validate": ("replay.commands:validate", "Check the alarm against the E velocity peak for A-D."),
-    "srm": ("replay.commands:srm", "Strength-reduction safety factor."),
-    "sweep": ("replay.commands:sweep", "Run a parameter sweep from a TOML spec."),
-}
+from sim.cli_options import cli_errors, json_option, out_option
+
+#: The paper's Fig. 2 snapshot times as fractions of the run: 20%, 60%, 80% and 100%.
+SNAPSHOT_FRACTIONS = (0.2, 0.6, 0.8, 1.0)
 
 
-class LazyGroup(click.Group):
-    """A group that imports a subcommand's module only when that subcommand is used."""
-
-    def list_commands(self, ctx: click.Context) -> list[str]:
-        return sorted(n for n in SUBCOMMANDS if self._available(n))
-
-    @staticmethod
-    def _available(name: str) -> bool:
-        # The command modules import only click at the top, so this stays fast.
-        module, _, attr = SUBCOMMANDS[name][0].partition(":")
-        try:
-            return hasattr(importlib.import_module(module), attr)
-        except ImportError:
-            return False
-
-    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
-        if name not in SUBCOMMANDS:
-            return None
-        module, _, attr = SUBCOMMANDS[name][0].partition(":")
-        try:
-            return getattr(importlib.import_module(module), attr)
-        except (ImportError, AttributeError):
-            return None
-
-    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
-        # Short help from the table, so --help imports nothing.
-        rows = [(n, SUBCOMMANDS[n][1]) for n in self.list_commands(ctx)]
-        if rows:
-            with formatter.section("Commands"):
-                formatter.write_dl(rows)
+def format_seconds(v: float | None) -> str:
+    """``"0.0250 s"``, or ``"none"`` for a run without that event."""
+    return "none" if v is None else f"{v:.4f} s"
 
 
-@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="slopewatch")
-def main() -> None:
-    """slopewatch: early warning of granular slope failure from the force-chain network.
+@click.command()
+@click.argument("log", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@out_option("Write the run's figures (PNG and SVG) into this folder.", "--plots")
+@json_option
+@click.option("--speed", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Pace the replay at this many times simulated time (default: as fast as possible).")
+@click.option("--edge-rule", default=None, help="Edge rule (default: the monitor's).")
+@click.option("--detector", default=None, metavar="NAME",
+              help="Detector, by its name in monitor.detectors.DETECTORS (default: the monitor's).")
+@click.option("--metrics-out", type=click.Path(dir_okay=False), default=None,
+              help="Write all metrics to this Parquet file.")
+def replay(log: Path, out: Path | None, as_json: bool, speed: float | None, edge_rule: str | None,
+           detector: str | None, metrics_out: str | None) -> None:
+    """Replay a finished or crashed LOG through the monitor (same code as live)."""
+    from monitor.online import Monitor, MonitorError, ParquetSink, summary_lines
+    from sim.log import LogFormatError
 
-    A bonded DEM slope is loaded by a plate; the monitor watches the average shortest path of
-    the contact-force network at the slope top (zone II) and raises an alarm on its jump.
-    """
+    from .session import replay_log
 
+    options = {k: v for k, v in (("edge_rule", edge_rule), ("detector_factory", detector)) if v is not None}
+    with cli_errors(LogFormatError, MonitorError):
+        result = replay_log(log, monitor=lambda scenario: Monitor(scenario, **options),
+                            sinks=[ParquetSink(metrics_out)] if metrics_out else [], speed=speed,
+                            snapshot_fractions=SNAPSHOT_FRACTIONS if out else ())
+        if out:
+            from .report import run_figures
 
-
-if __name__ == "__main__":  # ``python -m replay.cli``: how the demo starts the simulator process
-    main()
+            written = run_figures(result, out)
+            click.echo(f"wrote {len(written)} figure files to {out}", err=True)
+    run = result.run_summary
+    if as_json:
+        click.echo(json.dumps(run.to_dict()))
+        return
+    for line in summary_lines(result.summary):
+        click.echo(line)
+    angle = run.slip_angle_deg
+    click.echo(f"  slip surface {'none' if angle is None else f'{angle:.1f} deg'}, "
+               f"lead time {format_seconds(run.lead_time_s)}")

@@ -1,9 +1,16 @@
-"""Figure sets: one run's figures (``replay --plots``) and the A-D comparison (``validate --report``)."""
+"""Every figure set of slopewatch, in one place.
+
+One run's figures (``replay --plots``), the A-D comparison (``validate --report``), the demo's
+figure, the strength-reduction E speeds (``srm --report``) and the sweep plots (``sweep``).
+Each set is a function that takes results and a folder and returns the files it wrote (PNG
+and SVG); the panels themselves are the ``ax`` functions of :mod:`replay.figures`. matplotlib
+is imported here only, with the Agg backend (files, no window), when a set is drawn.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -18,6 +25,7 @@ METRIC_LABELS = {
 
 
 def _plt():
+    """matplotlib.pyplot on the Agg backend: the one ``matplotlib.use`` of slopewatch."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -169,4 +177,105 @@ def comparison_figures(results: Sequence[ReplayResult], folder: str | Path) -> l
     ax.set_title("alarm onset and E peak time against plate position")
     files += figures.save(fig, folder / "fig13_timing")
     plt.close(fig)
+    return files
+
+
+def demo_figure(log_path: Path, metrics_path: Path, summary, stem: Path) -> list[Path]:
+    """E probe velocity (top) and zone II average shortest path (bottom), alarm and peak marked."""
+    import pyarrow.parquet as pq
+
+    from sim.frame import ProbeSample
+    from sim.log import open_log
+
+    from . import figures
+    from .response import e_probe_series
+
+    plt = _plt()
+
+    with open_log(log_path) as log:
+        t, _, vy = e_probe_series(log.scalars(ProbeSample))
+    table = pq.read_table(metrics_path).to_pydict()
+    region = summary.alarm_region
+    rows = [k for k, r in enumerate(table["region"]) if r == region]
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, layout="constrained")
+    figures.plot_e_velocity(t, vy, label="E probe", alarm_time=summary.alarm_time_s,
+                            peak_time=summary.e_peak_time_s, ax=ax1)
+    figures.plot_metric({f"zone {region}": ([table["t"][k] for k in rows],
+                                            [table["avg_shortest_path"][k] for k in rows])},
+                        metric="average shortest path", alarm_time=summary.alarm_time_s,
+                        peak_time=summary.e_peak_time_s, ax=ax2)
+    fig.suptitle("slopewatch demo: the alarm against the slope-top velocity peak")
+    files = figures.save(fig, stem)
+    plt.close(fig)
+    return files
+
+
+
+def srm_figure(result, folder: str | Path, runs: Sequence[dict[str, Any]] | None = None) -> list[Path]:
+    """E probe speed histories across k, one panel per position (as the paper describes).
+
+    ``result`` is a :class:`replay.studies.srm.SrmResult` (its ``positions``, ``rows``,
+    ``velocity_threshold`` and ``fs_bound`` are used).
+    """
+    import math
+
+    import matplotlib
+
+    from sim.frame import ProbeSample
+    from sim.log import open_log
+
+    from . import figures
+
+    plt = _plt()
+
+    runs = list(runs if runs is not None else result.rows)
+    pos = list(result.positions)
+    fig, axes = plt.subplots(len(pos), 1, figsize=(7, 2.6 * len(pos)), sharex=True, layout="constrained",
+                             squeeze=False)
+    cmap = matplotlib.colormaps["viridis"]
+    ks = sorted({r["k"] for r in runs})
+    for ax, p in zip(axes[:, 0], pos):
+        for r in sorted((r for r in runs if r["position"] == p), key=lambda r: r["k"]):
+            with open_log(r["log"]) as log:
+                samples = log.scalars(ProbeSample)
+            t = np.array([s.t for s in samples])
+            v = np.array([math.hypot(s.vx, s.vy) for s in samples]) * figures.MM
+            colour = cmap((ks.index(r["k"])) / max(1, len(ks) - 1))
+            ax.plot(t, v, color=colour, lw=1, ls="-" if r["failed"] else "--", label=f"k = {r['k']:.4g}"
+                    + (" (failed)" if r["failed"] else ""))
+        ax.axhline(result.velocity_threshold * figures.MM, color="k", lw=0.6, ls=":")
+        ax.set_ylabel(f"{p}: E speed (mm/s)")
+        ax.set_yscale("log")
+        ax.legend(fontsize="x-small", ncols=2)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.suptitle(f"E probe speed across strength-reduction factors (F_s {result.fs_bound})")
+    files = figures.save(fig, Path(folder) / "srm_e_speed")
+    plt.close(fig)
+    return files
+
+
+
+def sweep_figures(rows: list[dict[str, Any]], parameters: list[str], folder: str | Path) -> list[Path]:
+    """For each swept parameter: alarm time, E peak time, lead time, slip angle against it."""
+    from . import figures
+
+    plt = _plt()
+
+    files: list[Path] = []
+    shown = [("alarm_time_s", "alarm onset (s)"), ("e_peak_time_s", "E peak (s)"),
+             ("lead_time_s", "lead time (s)"), ("slip_angle_deg", "slip angle (deg)")]
+    for p in parameters:
+        fig, axes = plt.subplots(1, len(shown), figsize=(3.2 * len(shown), 3), layout="constrained")
+        values = [r[p] for r in rows]
+        cats = sorted({str(v) for v in values}) if any(isinstance(v, str) for v in values) else None
+        for ax, (col, label) in zip(axes, shown):
+            x = [cats.index(str(r[p])) if cats else r[p] for r in rows if r.get(col) is not None]
+            y = [r[col] for r in rows if r.get(col) is not None]
+            ax.plot(x, y, "o", mfc="none")
+            if cats:
+                ax.set_xticks(range(len(cats)), cats)
+            ax.set_xlabel(p)
+            ax.set_ylabel(label)
+        files += figures.save(fig, Path(folder) / f"sweep_{p.replace('.', '_')}")
+        plt.close(fig)
     return files

@@ -12,17 +12,18 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from monitor.online import Monitor, MetricsEvent, Summary, metrics_table, run
 from sim.frame import BondBreak, Frame, PlateSample, ProbeSample
 from sim.log import open_log
 from sim.scenario import Scenario
 
-from .response import CrackSurface, SlipSurface, break_burst_time, crack_surface, slip_surface
+from .response import CrackSurface, SlipSurface, crack_surface, slip_surface
+from .summary import RunSummary
 
 
-@dataclass
+@dataclass(frozen=True)
 class ReplayResult:
     """Everything a replay produced.
 
@@ -46,43 +47,16 @@ class ReplayResult:
     @property
     def lead_time_s(self) -> float | None:
         """E peak time minus alarm *detection* time, s: positive = a true early warning."""
-        s = self.summary
-        if s.alarm_detected_time_s is None or s.e_peak_time_s is None:
-            return None
-        return s.e_peak_time_s - s.alarm_detected_time_s
+        return self.run_summary.lead_time_s
 
-    def to_json(self) -> dict[str, Any]:
-        """The ``slopewatch replay --json`` summary (SI units)."""
-        s = self.summary
-        burst = break_burst_time(self.breaks)
-        return {
-            "log": str(self.path),
-            "frames": s.frames,
-            "alarm_time_s": s.alarm_time_s,
-            "alarm_detected_time_s": s.alarm_detected_time_s,
-            "detection_delay_s": (None if s.alarm_time_s is None else s.alarm_detected_time_s - s.alarm_time_s),
-            "e_peak_time_s": s.e_peak_time_s,
-            "e_peak_vy_m_s": s.e_peak_vy_m_s,
-            "alarm_minus_peak_s": s.alarm_minus_peak_s,
-            "lead_time_s": self.lead_time_s,
-            "slip_angle_deg": None if self.slip is None else self.slip.angle_deg,
-            "slide_mm": None if self.slip is None else self.slip.slide * 1e3,
-            "crack_time_s": None if self.slip is None else self.slip.time,
-            "alarm_minus_crack_s": (None if self.slip is None or s.alarm_time_s is None
-                                    else s.alarm_time_s - self.slip.time),
-            "displacement_slip_angle_deg": (None if self.displacement_slip is None
-                                            else self.displacement_slip.angle_deg),
-            "bonds_broken": s.bonds_broken,
-            "first_break_time_s": min((b.t for b in self.breaks), default=None),
-            "break_burst_time_s": burst,
-            "alarm_minus_burst_s": (None if s.alarm_time_s is None or burst is None else s.alarm_time_s - burst),
-            "status": s.status,
-            "edge_rule": s.edge_rule,
-            "plate_x_mm": self.scenario.plate.x * 1e3,
-            "plate_position": self.scenario.plate.position,
-            "seed": self.scenario.seed,
-            "strength_reduction": self.scenario.strength_reduction,
-        }
+    @property
+    def run_summary(self) -> RunSummary:
+        """The run's row in every table of runs (:class:`~replay.summary.RunSummary`)."""
+        return RunSummary.from_replay(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``slopewatch replay --json`` summary: :meth:`RunSummary.to_dict`."""
+        return self.run_summary.to_dict()
 
 
 class _MetricsCollector:
@@ -117,17 +91,21 @@ def _paced(records: Iterable, speed: float | None) -> Iterator:
         yield r
 
 
-def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Sequence = (),
-               speed: float | None = None, snapshot_times: Sequence[float] = ()) -> ReplayResult:
-    """Replay one log through the monitor.
+def replay_log(path: str | Path, *, monitor: Monitor | Callable[[Scenario], Monitor] | None = None,
+               sinks: Sequence = (), speed: float | None = None, snapshot_times: Sequence[float] = (),
+               snapshot_fractions: Sequence[float] = ()) -> ReplayResult:
+    """Replay one log through the monitor (the log is opened once).
 
     Parameters
     ----------
     path : log file (finished or crashed; a cut-off log replays to its last complete frame)
-    monitor : a configured :class:`monitor.online.Monitor`; default one for the log's scenario
+    monitor : a configured :class:`monitor.online.Monitor`, or a function making one from the
+        log's scenario; default ``Monitor(scenario)``
     sinks : extra monitor sinks (text, JSON lines, Parquet, MCAP), as for the live monitor
     speed : pace at this many times simulated time; None = as fast as possible
     snapshot_times : times (s) at which to keep a frame (velocity-field figures)
+    snapshot_fractions : the same as fractions of the log's frame-time span (0 = first frame,
+        1 = last), e.g. the paper's Fig. 2 times ``(0.2, 0.6, 0.8, 1.0)``
 
     Returns
     -------
@@ -139,11 +117,11 @@ def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Seque
     breaks: list[BondBreak] = []
     frames: dict[str, Frame] = {}
     snapshots: dict[float, Frame] = {}
-    pending = sorted(snapshot_times)
-
     with open_log(path) as log:
         scenario = Scenario.from_dict(log.scenario)
-        mon = monitor if monitor is not None else Monitor(scenario)
+        mon = monitor(scenario) if callable(monitor) else (monitor or Monitor(scenario))
+        t0, t1 = log.t_start or 0.0, log.t_end or 0.0
+        pending = sorted([*snapshot_times, *(t0 + f * (t1 - t0) for f in snapshot_fractions)])
         collector = _MetricsCollector()
 
         def tap(records: Iterable) -> Iterator:

@@ -4,10 +4,28 @@ Everything here is in SI units (m, s, kg, N, Pa). Millimetres appear only at the
 interface (scenario TOML keys ending in ``_mm`` and CLI options).
 
 Importing this package is cheap: numba kernels live in :mod:`sim.kernels` and are imported
-only by the engine, never by the log reader.
+only by the engine, never by the log reader. The version of slopewatch is
+``slopewatch.__version__`` (one place); this package carries only the log format's version.
 """
 
-__version__ = "0.1.0"
+from __future__ import annotations
+
+import os
+from pathlib import Path
 
 #: Version of the frame-log format (see :mod:`sim.log`). Bump on incompatible changes.
 LOG_FORMAT_VERSION = "1"
+
+
+
+def cache_dir(kind: str) -> Path:
+    """Where slopewatch caches ``kind`` (``"piles"``, ``"runs"``): ``$SLOPEWATCH_CACHE/<kind>``
+    when that variable is set, else ``~/.cache/slopewatch/<kind>``.
+
+    Examples
+    --------
+    >>> cache_dir("piles").parent == cache_dir("runs").parent
+    True
+    """
+    root = os.environ.get("SLOPEWATCH_CACHE")
+    return (Path(root) if root else Path.home() / ".cache" / "slopewatch") / kind

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import click
 
+from .cli_options import cli_errors
+
 _scenario_option = click.option(
     "--scenario", "scenario_name", default="paper", show_default=True, metavar="paper|quick|FILE",
     help="Built-in scenario name or a scenario TOML file.")
@@ -22,13 +24,11 @@ _cache_option = click.option(
     help="Pile cache folder (default $SLOPEWATCH_CACHE/piles or ~/.cache/slopewatch/piles).")
 
 
-def _load(scenario_name: str, **overrides):
-    from .scenario import ScenarioError, load_scenario
+def _load(scenario_name: str, plate: str | None = None, **overrides):
+    from .scenario import load_scenario, plate_override
 
-    try:
-        return load_scenario(scenario_name).with_overrides(**overrides)
-    except ScenarioError as exc:
-        raise click.ClickException(str(exc)) from None
+    with cli_errors():
+        return load_scenario(scenario_name).with_overrides(**plate_override(plate), **overrides)
 
 
 def _pack_progress():
@@ -54,10 +54,8 @@ def pack(scenario_name: str, seed: int | None, cache_dir: Path | None, quiet: bo
     from .packing import PackingError, load_or_build_pile
 
     scenario = _load(scenario_name, seed=seed)
-    try:
+    with cli_errors(PackingError):
         pile = load_or_build_pile(scenario, cache_dir, progress=None if quiet else _pack_progress())
-    except PackingError as exc:
-        raise click.ClickException(str(exc)) from None
     if not quiet and not pile.facts["cached"]:
         click.echo("", err=True)
     f = pile.facts
@@ -95,7 +93,7 @@ def run(scenario_name: str, seed: int | None, plate: str | None, duration: float
     from .packing import PackingError
     from .run import run_scenario
 
-    scenario = _load(scenario_name, seed=seed, plate_position=plate, duration=duration,
+    scenario = _load(scenario_name, plate, seed=seed, duration=duration,
                      frame_interval=frame_interval, strength_reduction=strength_reduction, dt=dt)
     monitor = None
     if with_monitor:
@@ -103,14 +101,14 @@ def run(scenario_name: str, seed: int | None, plate: str | None, duration: float
             raise click.UsageError("--monitor needs --out LOG (pipe to `slopewatch monitor -` instead)")
         Path(out).unlink(missing_ok=True)  # the monitor must not attach to an older run's log
         # A separate process, started by command line: the simulator never imports the monitor.
-        monitor = subprocess.Popen([sys.executable, "-m", "replay.cli", "monitor", out, "--follow"])
+        monitor = subprocess.Popen([sys.executable, "-m", "slopewatch", "monitor", out, "--follow"])
     bar = None if quiet else _RunBar(scenario)
     try:
-        result = run_scenario(scenario, out, progress=bar, cache_dir=cache_dir)
-    except BlowUpError as exc:
-        raise click.ClickException(f"{exc}; the log up to then is in {out}") from None
-    except (PackingError, ValueError) as exc:
-        raise click.ClickException(str(exc)) from None
+        with cli_errors(PackingError):
+            try:
+                result = run_scenario(scenario, out, progress=bar, cache_dir=cache_dir)
+            except BlowUpError as exc:
+                raise click.ClickException(f"{exc}; the log up to then is in {out}") from None
     finally:
         if bar is not None:
             bar.close()

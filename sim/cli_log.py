@@ -1,40 +1,21 @@
 """``slopewatch log``: inspect, export and recover frame logs (thin wrappers over :mod:`sim.log`).
 
-Library errors become one-line ``click.ClickException`` messages; truncation warnings are
-printed to stderr as one line each.
+Library errors become one-line messages and truncation warnings one stderr line each
+(:func:`sim.cli_options.cli_errors`).
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
-import warnings
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import click
 
+from .cli_options import cli_errors, json_option
+
 _LOG = click.Path(dir_okay=False, path_type=Path)
-
-
-@contextlib.contextmanager
-def _library_errors() -> Iterator[None]:
-    """Library errors -> ClickException; LogTruncatedWarning -> one stderr line each."""
-    from sim.log import LogFormatError, LogTruncatedWarning
-
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", LogTruncatedWarning)
-        try:
-            yield
-        except (LogFormatError, FileNotFoundError, OSError, ValueError) as exc:
-            raise click.ClickException(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
-        finally:
-            for w in caught:
-                if issubclass(w.category, LogTruncatedWarning):
-                    click.echo(f"warning: {w.message}", err=True)
-                else:
-                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 @click.group(name="log")
@@ -48,10 +29,10 @@ def _mm(value: Any) -> str:
 
 @log.command()
 @click.argument("log_path", metavar="LOG", type=_LOG)
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
+@json_option
 def info(log_path: Path, as_json: bool) -> None:
     """Show a log's scenario, channels, frame count, time span and whether the run finished."""
-    with _library_errors():
+    with cli_errors():
         from sim.log import open_log
 
         with open_log(log_path) as lf:
@@ -99,7 +80,7 @@ def export(log_path: Path, out_dir: Path, every: int) -> None:
     particles.parquet: frame, t, id, x, y, vx, vy, omega, radius.
     contacts.parquet: frame, t, i, j, fn, fn_contact, fn_bond, ft, bonded.
     """
-    with _library_errors():
+    with cli_errors():
         from sim.log import export_parquet, open_log
 
         with open_log(log_path) as lf:
@@ -115,7 +96,7 @@ def export(log_path: Path, out_dir: Path, every: int) -> None:
 @click.argument("out", metavar="OUT", type=_LOG)
 def recover(log_path: Path, out: Path) -> None:
     """Rewrite a crashed or cut-off LOG as a finished, indexed log OUT."""
-    with _library_errors():
+    with cli_errors():
         from sim.log import recover_log
 
         result = recover_log(log_path, out)

@@ -275,8 +275,9 @@ def pile_key(scenario: Scenario, stage: str = "pile") -> str:
 
 def default_cache_dir() -> Path:
     """``$SLOPEWATCH_CACHE/piles`` when that is set, else ``~/.cache/slopewatch/piles``."""
-    root = os.environ.get("SLOPEWATCH_CACHE")
-    return Path(root) / "piles" if root else Path.home() / ".cache" / "slopewatch" / "piles"
+    from . import cache_dir
+
+    return cache_dir("piles")
 
 
 # --- the packed pile -------------------------------------------------------------------------

@@ -32,7 +32,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-BUILTIN_SCENARIOS = ("paper", "quick")
+
+
+def builtin_scenarios() -> tuple[str, ...]:
+    """Names of the built-in scenarios: every ``sim/scenarios/<name>.toml`` (a new scenario is
+    one file there)."""
+    folder = resources.files("sim").joinpath("scenarios")
+    return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml")))
 
 #: The paper's four plate positions (section 3.1), x of the plate centre in mm.
 PAPER_PLATE_POSITIONS_MM = {"A": -52.5, "B": -62.5, "C": -72.5, "D": -82.5}
@@ -262,7 +268,8 @@ class Scenario:
         self,
         *,
         seed: int | None = None,
-        plate_position: str | float | None = None,
+        plate_position: str | None = None,
+        plate_x: float | None = None,
         strength_reduction: float | None = None,
         duration: float | None = None,
         frame_interval: float | None = None,
@@ -270,16 +277,21 @@ class Scenario:
     ) -> "Scenario":
         """A copy with the usual run options changed (CLI ``--seed``, ``--plate``, ...).
 
-        ``plate_position`` is a named position (``"A"``-``"D"``) or the plate centre x in m;
-        ``dt`` is the time step in s (0 = automatic).
+        ``plate_position`` is a named position (``"A"``-``"D"``, any case); ``plate_x`` the
+        plate centre x in m (give one of them; :func:`plate_override` reads the CLI's
+        ``A|B|C|D|X_MM`` text). ``dt`` is the time step in s (0 = automatic).
         """
         s = self
         if seed is not None:
             s = replace(s, seed=int(seed))
         if strength_reduction is not None:
             s = replace(s, strength_reduction=float(strength_reduction))
+        if plate_position is not None and plate_x is not None:
+            raise ScenarioError("give plate_position (a name) or plate_x (m), not both")
         if plate_position is not None:
-            s = replace(s, plate=_place_plate(s.plate, plate_position, "plate position"))
+            s = replace(s, plate=_name_plate(s.plate, plate_position, "plate position"))
+        if plate_x is not None:
+            s = replace(s, plate=replace(s.plate, position=None, x=float(plate_x)))
         if duration is not None or frame_interval is not None or dt is not None:
             s = replace(
                 s,
@@ -408,18 +420,30 @@ def _number(value: Any, where: str) -> float:
     return float(value)
 
 
-def _place_plate(plate: Plate, position: str | float, where: str) -> Plate:
-    if isinstance(position, str):
-        key = position.strip().upper()
-        if key in plate.positions:
-            return replace(plate, position=key, x=plate.positions[key])
-        try:
-            x_mm = float(position)
-        except ValueError:
-            names = ", ".join(sorted(plate.positions))
-            raise ScenarioError(f"{where}: unknown plate position {position!r} (use {names} or x in mm)") from None
-        return replace(plate, position=None, x=x_mm * _MM)
-    return replace(plate, position=None, x=float(position))
+def _name_plate(plate: Plate, position: str, where: str) -> Plate:
+    key = str(position).strip().upper()
+    if key not in plate.positions:
+        names = ", ".join(sorted(plate.positions))
+        raise ScenarioError(f"{where}: unknown plate position {position!r} (use {names} or x in mm)")
+    return replace(plate, position=key, x=plate.positions[key])
+
+
+def plate_override(text: str | None) -> dict[str, Any]:
+    """The ``with_overrides`` keywords of a user's plate text: a name (``"B"``) or x in mm.
+
+    Examples
+    --------
+    >>> plate_override("b"), plate_override("-70")
+    ({'plate_position': 'B'}, {'plate_x': -0.07})
+    >>> plate_override(None)
+    {}
+    """
+    if text is None:
+        return {}
+    try:
+        return {"plate_x": float(text) * _MM}
+    except ValueError:
+        return {"plate_position": str(text).strip().upper()}
 
 
 def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenario:
@@ -452,10 +476,12 @@ def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenar
             if "x_mm" in table and "position" in table:
                 raise ScenarioError(f"{source}: give plate.position or plate.x_mm, not both")
             if "x_mm" in table:
-                section = _place_plate(section, _number(table["x_mm"], f"{source}: plate.x_mm") * _MM, source)
+                section = replace(section, position=None, x=_number(table["x_mm"], f"{source}: plate.x_mm") * _MM)
             else:
-                section = _place_plate(section, str(table.get("position", section.position or "B")),
-                                       f"{source}: plate.position")
+                text = str(table.get("position", section.position or "B"))
+                at = plate_override(text)
+                section = (replace(section, position=None, x=at["plate_x"]) if "plate_x" in at
+                           else _name_plate(section, text, f"{source}: plate.position"))
         sections[sec] = section
     top = {}
     if "name" in data:
@@ -498,19 +524,20 @@ def scenario_toml(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
 
     For tools that change TOML keys before building the scenario (sweeps).
     """
-    if str(name_or_path) in BUILTIN_SCENARIOS:
+    builtins = builtin_scenarios()
+    if str(name_or_path) in builtins:
         text = resources.files("sim").joinpath("scenarios", f"{name_or_path}.toml").read_text()
         source = f"built-in scenario {name_or_path!r}"
         try:
             return tomllib.loads(text), source
         except tomllib.TOMLDecodeError as exc:  # pragma: no cover - the built-ins are tested
             raise ScenarioError(f"{source}: invalid TOML ({exc})") from None
-    what = f"scenario file (built-ins: {', '.join(BUILTIN_SCENARIOS)})"
+    what = f"scenario file (built-ins: {', '.join(builtins)})"
     return read_toml(name_or_path, ScenarioError, what), str(Path(name_or_path))
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a built-in scenario (``"paper"``, ``"quick"``) or a TOML file.
+    """Load a built-in scenario (:func:`builtin_scenarios`: ``"paper"``, ``"quick"``) or a TOML file.
 
     Raises
     ------

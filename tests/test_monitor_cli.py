@@ -104,7 +104,7 @@ def test_live_follow_in_two_processes(tmp_path):
                                str(FRAMES), str(CRACK)], stderr=subprocess.DEVNULL)
     try:
         # the monitor may start before the file exists: follow waits for it
-        out = subprocess.run([sys.executable, "-m", "replay.cli", "monitor", str(path), "--follow",
+        out = subprocess.run([sys.executable, "-m", "slopewatch", "monitor", str(path), "--follow",
                               "--json"], capture_output=True, text=True, timeout=120)
     finally:
         writer.wait(timeout=60)

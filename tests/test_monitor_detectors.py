@@ -87,7 +87,7 @@ def test_nan_values_carry_no_information():
 
 # --- contract over every detector class ----------------------------------------------------
 
-@pytest.mark.parametrize("cls", DETECTORS)
+@pytest.mark.parametrize("cls", DETECTORS.values())
 def test_contract(cls):
     det = cls()
     assert det.alarm is None
@@ -111,7 +111,7 @@ def test_contract(cls):
     assert again == first
 
 
-@pytest.mark.parametrize("cls", DETECTORS)
+@pytest.mark.parametrize("cls", DETECTORS.values())
 @pytest.mark.parametrize("kwargs", [dict(threshold=0), dict(threshold=-1), dict(warmup=2),
                                     dict(window=5, warmup=10), dict(hold=0), dict(direction="up"),
                                     dict(min_relative_scale=-0.1), dict(min_scale=-1), dict(hold=True)])

@@ -286,7 +286,7 @@ def test_quick_run_between_a_and_b_alarms_between_first_breaks_and_e_peak(tmp_pa
 
     from sim.scenario import Scenario
 
-    s = load_scenario("quick").with_overrides(plate_position=-0.0275)
+    s = load_scenario("quick").with_overrides(plate_x=-0.0275)
     path = tmp_path / "q.mcap"
     run_scenario(s, path, pile=quick_pile, cache_dir=pile_cache)
     log = open_log(path)

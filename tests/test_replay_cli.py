@@ -1,4 +1,4 @@
-from replay.cli import main
+from slopewatch.cli import main
 
 
 def test_help_lists_commands(runner):
@@ -11,7 +11,7 @@ def test_help_imports_no_heavy_modules():
     import subprocess
     import sys
 
-    code = ("import sys; from replay.cli import main; "
+    code = ("import sys; from slopewatch.cli import main; "
             "from click.testing import CliRunner; CliRunner().invoke(main, ['--help']); "
             "print(','.join(m for m in ('numba', 'matplotlib', 'igraph', 'mcap') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -3,7 +3,7 @@ import json
 import pytest
 
 from monitor.synthetic import crack_run
-from replay.cli import main
+from slopewatch.cli import main
 from sim.frame import RunEnd
 from sim.log import LogWriter
 from sim.scenario import load_scenario

@@ -2,12 +2,12 @@
 
 import io
 
-from replay.demo import run_demo, sim_command
+from slopewatch.demo import run_demo, sim_command
 
 
 def test_sim_command_runs_the_simulator_cli(tmp_path):
     cmd = sim_command("quick", "B", 3, tmp_path / "run.mcap", tmp_path / "cache")
-    assert cmd[1:5] == ["-m", "replay.cli", "sim", "run"]
+    assert cmd[1:5] == ["-m", "slopewatch", "sim", "run"]
     assert cmd[cmd.index("--seed") + 1] == "3" and cmd[cmd.index("--plate") + 1] == "B"
 
 

@@ -4,9 +4,9 @@ import json
 
 import pytest
 
-from replay.runs import ensure_runs, is_finished_log, run_log_path
-from replay.srm import srm
-from replay.sweep import load_sweep, run_sweep
+from replay.studies.batch import ensure_runs, is_finished_log, run_log_path
+from replay.studies.srm import srm
+from replay.studies.sweep import load_sweep, run_sweep
 from sim.scenario import load_scenario
 
 SHORT = 0.01  # s of loading: a few frames, enough to exercise the whole path
@@ -58,16 +58,17 @@ def test_local_pool_and_dask_cluster_give_identical_rows(tmp_path, spec_file, pi
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None, env={"NUMBA_NUM_THREADS": "1"}) as cluster:
         dask = run_sweep(spec, tmp_path / "dask", scheduler=cluster.scheduler_address, cache_dir=pile_cache)
-    strip = [{k: v for k, v in r.items()} for r in local]
-    assert json.dumps(strip, sort_keys=True) == json.dumps(dask, sort_keys=True)
+    def strip(rows):  # the log's path names the output folder, which differs
+        return [{k: v for k, v in r.items() if k != "log"} for r in rows]
+    assert json.dumps(strip(local), sort_keys=True) == json.dumps(strip(dask), sort_keys=True)
     assert all(r["error"] is None for r in local)
 
 
 def test_srm_on_quick_runs_consistent_bisection(tmp_path, pile_cache, quick_pile):
     base = load_scenario("quick").with_overrides(duration=0.02, frame_interval=0.002)
     result = srm(base, positions=["A"], k_min=1.0, k_max=4.0, tolerance=1.5, velocity_threshold=1e-3,
-                 runs_dir=tmp_path, cache_dir=pile_cache)
-    j = result.to_json()
+                 workers=1, runs_dir=tmp_path, cache_dir=pile_cache)
+    j = result.to_dict()
     b = result.positions["A"]
     assert b.done and j["positions"]["A"]["runs"] == len(b.history) >= 1
     for r in j["runs"]:

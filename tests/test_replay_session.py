@@ -40,7 +40,7 @@ def test_replay_equals_the_monitor_on_the_same_records(crack_log, tmp_path):
 
 def test_replay_json_summary_keys_and_values(crack_log):
     _, path, _ = crack_log
-    out = replay_log(path, snapshot_times=[0.05]).to_json()
+    out = replay_log(path, snapshot_times=[0.05]).to_dict()
     for key in ("alarm_time_s", "e_peak_time_s", "e_peak_vy_m_s", "alarm_minus_peak_s", "slip_angle_deg",
                 "bonds_broken", "frames", "lead_time_s"):
         assert key in out

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from replay.srm import Bisection, e_settle_time
+from replay.studies.srm import Bisection, e_settle_time
 
 
 @pytest.mark.parametrize("critical", [1.0123, 1.12, 1.333, 1.4999])
@@ -48,7 +48,7 @@ def test_e_settle_time_is_when_speed_stays_below_threshold():
 
 
 def test_overall_fs_is_the_smallest_and_says_when_unbracketed():
-    from replay.srm import SrmResult
+    from replay.studies.srm import SrmResult
 
     def search(critical, k_max=1.5):
         b = Bisection(1.0, k_max, 0.01)
@@ -66,10 +66,10 @@ def test_overall_fs_is_the_smallest_and_says_when_unbracketed():
 
 def test_srm_runs_for_the_duration_asked(tmp_path, pile_cache, quick_pile):
     from sim.log import open_log
-    from replay.srm import srm
+    from replay.studies.srm import srm
 
     result = srm("quick", positions=["A"], k_min=1.0, k_max=1.5, tolerance=0.5, duration=0.03,
-                 runs_dir=tmp_path / "runs", cache_dir=pile_cache)
+                 workers=1, runs_dir=tmp_path / "runs", cache_dir=pile_cache)
     assert result.rows and result.rows[0]["k"] == 1.0
     for r in result.rows:
         with open_log(r["log"]) as log:

@@ -1,6 +1,6 @@
 import pytest
 
-from replay.sweep import SweepError, load_sweep
+from replay.studies.sweep import SweepError, load_sweep
 
 
 def _spec(tmp_path, text):

@@ -1,6 +1,6 @@
 import pytest
 
-from replay.validate import REST, checks_for_seed, position_scenarios, table_markdown, Validation
+from replay.studies.validate import REST, checks_for_seed, position_scenarios, table_markdown, Validation
 from sim.scenario import load_scenario
 
 

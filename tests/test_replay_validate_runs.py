@@ -2,12 +2,13 @@
 
 import pytest
 
-from replay.validate import REST, validate, write_report
+from replay.studies.validate import REST, validate, write_report
 
 
 def test_quick_validation_alarms_near_the_crest_and_stays_quiet_at_rest(tmp_path, pile_cache, quick_pile):
     # A, nearest the crest, and x = -45 mm, the farthest a 10 mm plate fits in quick's box
-    v = validate("quick", positions=["A", "-45"], seeds=[1], runs_dir=tmp_path / "runs", cache_dir=pile_cache)
+    v = validate("quick", positions=["A", "-45"], seeds=[1], workers=1, runs_dir=tmp_path / "runs",
+                 cache_dir=pile_cache)
     rows = {r["position"]: r for r in v.rows}
     assert rows["A"]["error"] is None and rows["A"]["alarm_time_s"] is not None
     assert rows[REST]["alarm_time_s"] is None

@@ -1,4 +1,4 @@
-from replay.cli import main
+from slopewatch.cli import main
 
 
 def test_sim_help_lists_pack_and_run(runner):
@@ -67,7 +67,7 @@ def test_run_with_monitor_attaches_a_live_monitor_process(tmp_path, pile_cache, 
     import sys
 
     log = tmp_path / "live.mcap"
-    out = subprocess.run([sys.executable, "-m", "replay.cli", "sim", "run", "--scenario", "quick",
+    out = subprocess.run([sys.executable, "-m", "slopewatch", "sim", "run", "--scenario", "quick",
                           "--duration", "0.02", "--cache-dir", str(pile_cache), "--out", str(log),
                           "--quiet", "--monitor"], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr

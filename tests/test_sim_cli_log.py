@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from replay.cli import main
+from slopewatch.cli import main
 from sim.frame import Frame
 from tests.log_samples import CODE_VERSION, SCENARIO, make_records, write_log
 

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from sim.scenario import Scenario, ScenarioError, load_scenario, scenario_from_toml
+from sim.scenario import Scenario, ScenarioError, load_scenario, plate_override, scenario_from_toml
 
 
 @pytest.mark.parametrize("name", ["paper", "quick"])
@@ -24,8 +24,11 @@ def test_units_are_converted_to_si():
 def test_plate_positions_and_overrides():
     s = load_scenario("paper")
     assert s.with_overrides(plate_position="a").plate.x == pytest.approx(-0.0525)
-    assert s.with_overrides(plate_position="-70").plate.x == pytest.approx(-0.070)
-    assert s.with_overrides(plate_position="-70").plate.position is None
+    assert s.with_overrides(plate_x=-0.070).plate.x == pytest.approx(-0.070)
+    assert s.with_overrides(plate_x=-0.070).plate.position is None
+    assert s.with_overrides(**plate_override("-70")) == s.with_overrides(plate_x=-0.070)
+    with pytest.raises(ScenarioError, match="not both"):
+        s.with_overrides(plate_position="A", plate_x=-0.05)
     with pytest.raises(ScenarioError, match="unknown plate position 'Z'"):
         s.with_overrides(plate_position="Z")
 

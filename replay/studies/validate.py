@@ -21,14 +21,15 @@ fitted: the detector runs with its defaults, chosen on other data (see ``docs/mo
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from sim.scenario import Scenario, load_scenario
+from sim.scenario import Scenario, load_scenario, plate_override
 
-from .runs import RunOutcome, ensure_runs
-from .session import ReplayResult, replay_log
+from ..session import ReplayResult, replay_log
+from ..summary import RunSummary
+from .batch import RunOutcome, ensure_runs, executor, pack_piles
 
 #: What the paper reports (section 3.3: slip angles; section 4.2: the times at which the
 #: average shortest path jumps, about equal to when E's velocity settles, at the critical k).
@@ -51,7 +52,7 @@ def position_scenarios(base: Scenario, positions: Sequence[str], seeds: Sequence
                 s = base.with_overrides(seed=seed)
                 s = replace(s, plate=replace(s.plate, speed=0.0, position=REST))
             else:
-                s = base.with_overrides(seed=seed, plate_position=pos)
+                s = base.with_overrides(seed=seed, **plate_override(pos))
             out.append(s)
     return out
 
@@ -60,7 +61,7 @@ def _label(s: Scenario) -> str:
     return s.plate.position or f"{s.plate.x * 1e3:.1f}"
 
 
-@dataclass
+@dataclass(frozen=True)
 class Check:
     name: str
     seed: int
@@ -68,7 +69,7 @@ class Check:
     detail: str
 
 
-@dataclass
+@dataclass(frozen=True)
 class Validation:
     """Rows (one per run), checks, and the replays behind them."""
 
@@ -84,25 +85,21 @@ class Validation:
     def failures(self) -> list[Check]:
         return [c for c in self.checks if not c.passed]
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
+        """``slopewatch validate --json``: passed, tolerance, the rows and the checks."""
         return {"passed": self.passed, "tolerance_s": self.tolerance, "rows": self.rows,
-                "checks": [c.__dict__ for c in self.checks]}
+                "checks": [asdict(c) for c in self.checks]}
 
 
 def score(result: ReplayResult | None, outcome: RunOutcome) -> dict[str, Any]:
-    """One table row for a run (paper values beside ours)."""
+    """One table row for a run: position, seed, the run's :class:`RunSummary` columns (all
+    None for a failed run), and the paper's values beside ours."""
     s = outcome.scenario
     label = _label(s)
     paper = PAPER.get(label, {})
+    run = RunSummary.blank(str(outcome.log)) if result is None else result.run_summary.to_dict()
     row: dict[str, Any] = {"position": label, "x_mm": s.plate.x * 1e3, "seed": s.seed,
-                           "strength_reduction": s.strength_reduction, "error": outcome.error}
-    if result is not None:
-        j = result.to_json()
-        for key in ("alarm_time_s", "alarm_detected_time_s", "detection_delay_s", "e_peak_time_s",
-                    "e_peak_vy_m_s", "alarm_minus_peak_s", "lead_time_s", "slip_angle_deg", "slide_mm",
-                    "crack_time_s", "alarm_minus_crack_s", "displacement_slip_angle_deg", "bonds_broken",
-                    "first_break_time_s", "break_burst_time_s", "alarm_minus_burst_s", "frames", "status"):
-            row[key] = j[key]
+                           "strength_reduction": s.strength_reduction, **run, "error": outcome.error}
     row["paper_slip_angle_deg"] = paper.get("slip_angle_deg")
     row["paper_alarm_time_s"] = paper.get("alarm_time_s")
     row["slip_angle_minus_paper_deg"] = _diff(row.get("slip_angle_deg"), row["paper_slip_angle_deg"])
@@ -182,7 +179,7 @@ def _deg(v):
 
 
 def validate(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", "B", "C", "D"),
-             seeds: Sequence[int] = (1,), tolerance: float = 0.01, workers: int | None = 1,
+             seeds: Sequence[int] = (1,), tolerance: float = 0.01, workers: int | None = None,
              scheduler: str | None = None,
              runs_dir: Path | None = None, cache_dir: Path | None = None, quiet_run: bool = True,
              on_run: Callable[[RunOutcome], None] | None = None,
@@ -195,23 +192,15 @@ def validate(scenario: str | Scenario = "paper", *, positions: Sequence[str] = (
     positions : named positions (A-D) and/or plate centre x in mm (as strings)
     seeds : packing seeds
     tolerance : s; how close the alarm onset must be to the E peak
-    workers, scheduler : where simulations run (:func:`replay.execute.executor`)
+    workers, scheduler : where simulations run (:func:`replay.studies.batch.executor`; default all cores)
     quiet_run : also run the pile at rest (plate not moving) and check it stays quiet
     """
-    from sim.packing import load_or_build_pile
-
     if tolerance <= 0 or not math.isfinite(tolerance):
         raise ValueError(f"tolerance must be > 0 s, got {tolerance!r}")
     base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     names = list(positions) + ([REST] if quiet_run else [])
     scenarios = position_scenarios(base, names, seeds)
-    for seed in seeds:  # pack each pile once, before any parallel run needs it
-        s = base.with_overrides(seed=seed)
-        if on_pack:
-            on_pack(s)
-        load_or_build_pile(s, cache_dir)
-    from .execute import executor
-
+    pack_piles(scenarios, cache_dir, on_pack)
     with executor(workers, scheduler) as pool:
         outcomes = ensure_runs(scenarios, runs_dir=runs_dir, pool=pool, cache_dir=cache_dir, on_done=on_run)
     rows, results = [], []
@@ -275,7 +264,7 @@ def write_report(v: Validation, folder: str | Path) -> list[Path]:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from .report import comparison_figures, run_figures
+    from ..report import comparison_figures, run_figures
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

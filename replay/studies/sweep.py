@@ -30,12 +30,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from sim.scenario import ScenarioError, read_toml, scenario_from_toml, scenario_toml
+from sim.scenario import ScenarioError, builtin_scenarios, read_toml, scenario_from_toml, scenario_toml
 
-#: Summary columns of a sweep row, after the parameters.
-RESULT_COLUMNS = ("run_key", "alarm_time_s", "alarm_detected_time_s", "e_peak_time_s", "e_peak_vy_m_s",
-                  "alarm_minus_peak_s", "lead_time_s", "break_burst_time_s", "crack_time_s",
-                  "alarm_minus_crack_s", "slip_angle_deg", "slide_mm", "bonds_broken", "frames", "error")
+from ..summary import RunSummary
+
+#: Summary columns of a sweep row, after the parameters: the run's key, its
+#: :class:`~replay.summary.RunSummary` columns, and the error of a failed run.
+RESULT_COLUMNS = ("run_key", *RunSummary.columns(), "error")
 
 
 class SweepError(ValueError):
@@ -82,7 +83,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
         if not isinstance(values, list) or not values:
             raise SweepError(f"{path}: parameters.{key} must be a non-empty list of values")
     name = str(data.get("scenario", "paper"))
-    ref = name if name in ("paper", "quick") else str((path.parent / name))
+    ref = name if name in builtin_scenarios() else str((path.parent / name))
     try:
         base, source = scenario_toml(ref)
         spec = SweepSpec(base=base, source=source, parameters=params)
@@ -98,8 +99,8 @@ def sweep_task(scenario_dict: dict, log: str, cache_dir: str | None = None) -> d
 
     Returns the summary columns (:data:`RESULT_COLUMNS`); a failure is returned as ``error``.
     """
-    from .runs import is_finished_log, simulate_to
-    from .session import replay_log
+    from ..session import replay_log
+    from .batch import error_line, is_finished_log, simulate_to
 
     row: dict[str, Any] = {c: None for c in RESULT_COLUMNS}
     if not is_finished_log(Path(log)):
@@ -108,13 +109,10 @@ def sweep_task(scenario_dict: dict, log: str, cache_dir: str | None = None) -> d
             row["error"] = err
             return row
     try:
-        j = replay_log(log).to_json()
+        row.update(replay_log(log).run_summary.to_dict())
     except Exception as exc:  # recorded, not fatal
-        row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        row["error"] = error_line(exc)
         return row
-    for c in RESULT_COLUMNS:
-        if c in j:
-            row[c] = j[c]
     row["run_key"] = Path(log).stem
     return row
 
@@ -135,7 +133,7 @@ def _write_rows(rows: list[dict[str, Any]], names: list[str], table_path: Path) 
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    cols = names + ["params_id", *RESULT_COLUMNS]
+    cols = list(dict.fromkeys(names + ["params_id", *RESULT_COLUMNS]))
     table = pa.table({c: [r.get(c) for r in rows] for c in cols})
     tmp = table_path.with_suffix(".tmp.parquet")
     pq.write_table(table, tmp)
@@ -149,10 +147,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None, s
 
     Logs go to ``out/runs`` (for Dask, ``out`` must be a folder every worker can reach).
     """
-    from sim.packing import load_or_build_pile
-
-    from .execute import executor
-    from .runs import run_log_path
+    from .batch import error_line, executor, pack_piles, run_log_path
 
     out = Path(out)
     runs_dir = out / "runs"
@@ -164,14 +159,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None, s
     todo = [c for c in spec.combinations() if _params_id(c) not in done]
     total = len(rows) + len(todo)
     scenarios = {_params_id(c): spec.scenario(c) for c in todo}
-    packed = set()
-    for s in scenarios.values():  # pack each pile once before the workers start
-        from sim.packing import pile_key
-
-        key = pile_key(s)
-        if key not in packed:
-            load_or_build_pile(s, cache_dir)
-            packed.add(key)
+    pack_piles(scenarios.values(), cache_dir)
     cache = None if cache_dir is None else str(cache_dir)
     with executor(workers, scheduler) as pool:
         futures = {}
@@ -183,8 +171,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None, s
             try:
                 result = fut.result()
             except Exception as exc:  # the worker died
-                result = {k: None for k in RESULT_COLUMNS} | {"error": f"{type(exc).__name__}: {exc}".splitlines()[0]}
-            row = {**c, "params_id": _params_id(c), **result}
+                result = {k: None for k in RESULT_COLUMNS} | {"error": error_line(exc)}
+            row = {**result, **c, "params_id": _params_id(c)}  # the parameters win (seed, k)
             rows.append(row)
             _write_rows(rows, names, table_path)
             if on_row:
@@ -195,30 +183,16 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None, s
     return rows
 
 
-def sweep_figures(rows: list[dict[str, Any]], parameters: list[str], folder: str | Path) -> list[Path]:
-    """For each swept parameter: alarm time, E peak time, lead time, slip angle against it."""
-    import matplotlib
+def sweep(spec: str | Path | SweepSpec, out: str | Path = "sweep-out", *, workers: int | None = None,
+          scheduler: str | None = None, cache_dir=None,
+          on_row: Callable[[dict[str, Any], int, int], None] | None = None,
+          figures: bool = True) -> list[dict[str, Any]]:
+    """``slopewatch sweep``: load ``spec`` (a TOML path or a :class:`SweepSpec`), run what is
+    not in ``out/sweep.parquet`` yet (:func:`run_sweep`), and draw the sweep figures there."""
+    spec = spec if isinstance(spec, SweepSpec) else load_sweep(spec)
+    rows = run_sweep(spec, out, workers=workers, scheduler=scheduler, cache_dir=cache_dir, on_row=on_row)
+    if figures:
+        from ..report import sweep_figures
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from . import figures
-
-    files: list[Path] = []
-    shown = [("alarm_time_s", "alarm onset (s)"), ("e_peak_time_s", "E peak (s)"),
-             ("lead_time_s", "lead time (s)"), ("slip_angle_deg", "slip angle (deg)")]
-    for p in parameters:
-        fig, axes = plt.subplots(1, len(shown), figsize=(3.2 * len(shown), 3), layout="constrained")
-        values = [r[p] for r in rows]
-        cats = sorted({str(v) for v in values}) if any(isinstance(v, str) for v in values) else None
-        for ax, (col, label) in zip(axes, shown):
-            x = [cats.index(str(r[p])) if cats else r[p] for r in rows if r.get(col) is not None]
-            y = [r[col] for r in rows if r.get(col) is not None]
-            ax.plot(x, y, "o", mfc="none")
-            if cats:
-                ax.set_xticks(range(len(cats)), cats)
-            ax.set_xlabel(p)
-            ax.set_ylabel(label)
-        files += figures.save(fig, Path(folder) / f"sweep_{p.replace('.', '_')}")
-        plt.close(fig)
-    return files
+        sweep_figures(rows, list(spec.parameters), Path(out))
+    return rows

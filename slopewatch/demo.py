@@ -37,7 +37,7 @@ class DemoResult:
 def sim_command(scenario: str, position: str, seed: int | None, out: Path,
                 cache_dir: Path | None = None, extra: tuple[str, ...] = ()) -> list[str]:
     """The child-process command line that runs the simulator (``slopewatch sim run``)."""
-    cmd = [sys.executable, "-m", "replay.cli", "sim", "run", "--scenario", scenario, "--plate", position,
+    cmd = [sys.executable, "-m", "slopewatch", "sim", "run", "--scenario", scenario, "--plate", position,
            "--out", str(out), "--quiet"]
     if seed is not None:
         cmd += ["--seed", str(seed)]
@@ -62,7 +62,7 @@ def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick",
     every : print the zone II metrics every this many frames (default: about 25 lines a run)
     """
     from sim.packing import load_or_build_pile
-    from sim.scenario import load_scenario
+    from sim.scenario import load_scenario, plate_override
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -70,7 +70,7 @@ def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick",
     for stale in (log_path, metrics_path):
         stale.unlink(missing_ok=True)
 
-    s = load_scenario(scenario).with_overrides(seed=seed, plate_position=position)
+    s = load_scenario(scenario).with_overrides(seed=seed, **plate_override(position))
     position = s.plate.position or f"{s.plate.x * 1e3:g}"
     if every is None:
         every = max(1, round(s.run.duration / s.run.frame_interval / 25))
@@ -102,6 +102,8 @@ def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick",
         last = (err.decode(errors="replace").strip().splitlines() or ["(no message)"])[-1]
         raise RuntimeError(f"the simulator failed (exit {child.returncode}): {last}")
 
+    from replay.report import demo_figure
+
     figure = demo_figure(log_path, metrics_path, summary, folder / "demo")
     echo(f"E probe peak downward velocity at {_t(summary.e_peak_time_s)}; "
          f"alarm onset at {_t(summary.alarm_time_s)} (detected {_t(summary.alarm_detected_time_s)})")
@@ -111,35 +113,3 @@ def run_demo(folder: str | Path = "slopewatch-demo", *, scenario: str = "quick",
 
 def _t(v: float | None) -> str:
     return "none" if v is None else f"{v:.3f} s"
-
-
-def demo_figure(log_path: Path, metrics_path: Path, summary: Summary, stem: Path) -> list[Path]:
-    """E probe velocity (top) and zone II average shortest path (bottom), alarm and peak marked."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import pyarrow.parquet as pq
-
-    from sim.frame import ProbeSample
-    from sim.log import open_log
-
-    from . import figures
-    from .response import e_probe_series
-
-    with open_log(log_path) as log:
-        t, _, vy = e_probe_series(log.scalars(ProbeSample))
-    table = pq.read_table(metrics_path).to_pydict()
-    region = summary.alarm_region
-    rows = [k for k, r in enumerate(table["region"]) if r == region]
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, layout="constrained")
-    figures.plot_e_velocity(t, vy, label="E probe", alarm_time=summary.alarm_time_s,
-                            peak_time=summary.e_peak_time_s, ax=ax1)
-    figures.plot_metric({f"zone {region}": ([table["t"][k] for k in rows],
-                                            [table["avg_shortest_path"][k] for k in rows])},
-                        metric="average shortest path", alarm_time=summary.alarm_time_s,
-                        peak_time=summary.e_peak_time_s, ax=ax2)
-    fig.suptitle("slopewatch demo: the alarm against the slope-top velocity peak")
-    files = figures.save(fig, stem)
-    plt.close(fig)
-    return files

@@ -15,15 +15,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from sim.frame import Frame
-from sim.scenario import Scenario, load_scenario
+from sim.scenario import Scenario, load_scenario, plate_override
 
-from .runs import RunOutcome, ensure_runs
-from .session import ReplayResult, replay_log
+from ..session import ReplayResult, replay_log
+from .batch import RunOutcome, ensure_runs, executor, pack_piles
 
 
 @dataclass
@@ -130,7 +131,7 @@ def e_settle_time(result: ReplayResult, threshold: float) -> float | None:
     return settle
 
 
-@dataclass
+@dataclass(frozen=True)
 class SrmResult:
     """Per-position bisections, every run's row, and the overall factor."""
 
@@ -155,7 +156,8 @@ class SrmResult:
         low = min(bs, key=lambda b: b.critical)
         return f">= {low.critical:g}" if low.failed is None else f"{low.critical:g}"
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
+        """``slopewatch srm --json``: F_s, its bound, each position's search, every run's row."""
         per = {}
         for pos, b in self.positions.items():
             crit_rows = [r for r in self.rows if r["position"] == pos and r["k"] == b.critical]
@@ -177,7 +179,7 @@ def _diff(a, b):
 def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", "B", "C"),
         k_min: float = 1.0, k_max: float = 1.5, tolerance: float = 0.005,
         velocity_threshold: float = 1e-3, window: float | None = None, duration: float | None = None,
-        workers: int | None = 1, scheduler: str | None = None, runs_dir=None, cache_dir=None,
+        workers: int | None = None, scheduler: str | None = None, runs_dir=None, cache_dir=None,
         on_run: Callable[[RunOutcome], None] | None = None) -> SrmResult:
     """Find the critical strength-reduction factor for each position by bisection.
 
@@ -188,26 +190,26 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
     duration : s; simulated time of each run (default the scenario's). Longer runs give
         debris of a slid crest time to come to rest after the plate stops, so that what is
         still moving at the end is the slope, not rolling grains (docs/validation.md)
-    workers, scheduler : where runs go (:func:`replay.execute.executor`)
+    workers, scheduler : where runs go (:func:`replay.studies.batch.executor`; default all cores)
+
+    Each run's row is its position, k, whether it failed, the failure measures, when E
+    settled, then the run's :class:`~replay.summary.RunSummary` columns.
     """
-    from sim.packing import load_or_build_pile
-
-    from .execute import executor
-
     base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     base = base.with_overrides(duration=duration)
     if not velocity_threshold > 0:
         raise ValueError(f"velocity_threshold must be > 0 m/s, got {velocity_threshold!r}")
     window = window if window is not None else 0.05 * base.run.duration
     searches = {p: Bisection(k_min, k_max, tolerance) for p in positions}
-    load_or_build_pile(base, cache_dir)  # packed once (k = 1), before workers need it
+    pack_piles([base], cache_dir)  # one pile for every k and position, before workers need it
     rows: list[dict[str, Any]] = []
     with executor(workers, scheduler) as pool:
         while True:
             todo = {p: b.next_k() for p, b in searches.items() if not b.done}
             if not todo:
                 break
-            scen = [replace(base.with_overrides(plate_position=p), strength_reduction=k) for p, k in todo.items()]
+            scen = [replace(base.with_overrides(**plate_override(p)), strength_reduction=k)
+                    for p, k in todo.items()]
             outcomes = ensure_runs(scen, runs_dir=runs_dir, pool=pool, cache_dir=cache_dir, on_done=on_run)
             for (p, k), o in zip(todo.items(), outcomes):
                 if o.error:
@@ -218,46 +220,20 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
                 searches[p].record(k, failed)
                 rows.append({"position": p, "k": k, "failed": failed, **m,
                              "e_settle_time_s": e_settle_time(result, velocity_threshold),
-                             "alarm_time_s": result.summary.alarm_time_s,
-                             "e_peak_time_s": result.summary.e_peak_time_s,
-                             "bonds_broken": result.summary.bonds_broken, "log": str(o.log)})
+                             **result.run_summary.to_dict()})
     return SrmResult(positions=searches, rows=rows, velocity_threshold=velocity_threshold)
 
 
-def srm_figure(result: SrmResult, folder, runs: Sequence[dict[str, Any]] | None = None):
-    """E probe speed histories across k, one panel per position (as the paper describes)."""
-    import matplotlib
+def write_report(result: SrmResult, folder: str | Path) -> list[Path]:
+    """Every run's row (``srm_runs.parquet``) and the E speed figure into ``folder``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from pathlib import Path
+    from ..report import srm_figure
 
-    from sim.frame import ProbeSample
-    from sim.log import open_log
-
-    from . import figures
-
-    runs = list(runs if runs is not None else result.rows)
-    pos = list(result.positions)
-    fig, axes = plt.subplots(len(pos), 1, figsize=(7, 2.6 * len(pos)), sharex=True, layout="constrained",
-                             squeeze=False)
-    cmap = matplotlib.colormaps["viridis"]
-    ks = sorted({r["k"] for r in runs})
-    for ax, p in zip(axes[:, 0], pos):
-        for r in sorted((r for r in runs if r["position"] == p), key=lambda r: r["k"]):
-            with open_log(r["log"]) as log:
-                samples = log.scalars(ProbeSample)
-            t = np.array([s.t for s in samples])
-            v = np.array([math.hypot(s.vx, s.vy) for s in samples]) * figures.MM
-            colour = cmap((ks.index(r["k"])) / max(1, len(ks) - 1))
-            ax.plot(t, v, color=colour, lw=1, ls="-" if r["failed"] else "--", label=f"k = {r['k']:.4g}"
-                    + (" (failed)" if r["failed"] else ""))
-        ax.axhline(result.velocity_threshold * figures.MM, color="k", lw=0.6, ls=":")
-        ax.set_ylabel(f"{p}: E speed (mm/s)")
-        ax.set_yscale("log")
-        ax.legend(fontsize="x-small", ncols=2)
-    axes[-1, 0].set_xlabel("time (s)")
-    fig.suptitle(f"E probe speed across strength-reduction factors (F_s {result.fs_bound})")
-    files = figures.save(fig, Path(folder) / "srm_e_speed")
-    plt.close(fig)
-    return files
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    cols = list(dict.fromkeys(c for r in result.rows for c in r))
+    table = folder / "srm_runs.parquet"
+    pq.write_table(pa.table({c: [r.get(c) for r in result.rows] for c in cols}), table)
+    return [table, *srm_figure(result, folder)]
