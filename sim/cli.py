@@ -13,6 +13,8 @@ from pathlib import Path
 
 import click
 
+from .cli_options import cli_errors
+
 _scenario_option = click.option(
     "--scenario", "scenario_name", default="paper", show_default=True, metavar="paper|quick|FILE",
     help="Built-in scenario name or a scenario TOML file.")
@@ -22,13 +24,11 @@ _cache_option = click.option(
     help="Pile cache folder (default $SLOPEWATCH_CACHE/piles or ~/.cache/slopewatch/piles).")
 
 
-def _load(scenario_name: str, **overrides):
-    from .scenario import ScenarioError, load_scenario
+def _load(scenario_name: str, plate: str | None = None, **overrides):
+    from .scenario import load_scenario, plate_override
 
-    try:
-        return load_scenario(scenario_name).with_overrides(**overrides)
-    except ScenarioError as exc:
-        raise click.ClickException(str(exc)) from None
+    with cli_errors():
+        return load_scenario(scenario_name).with_overrides(**plate_override(plate), **overrides)
 
 
 def _pack_progress():
@@ -39,16 +39,9 @@ def _pack_progress():
     return show
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    click.echo(f"warning: {message}", err=True)
-
-
 @click.group()
 def sim() -> None:
     """Build slope piles and run the DEM (publishes a frame log)."""
-    import warnings
-
-    warnings.showwarning = _one_line_warning  # e.g. a corrupt cached pile being rebuilt
 
 
 @sim.command()
@@ -61,10 +54,8 @@ def pack(scenario_name: str, seed: int | None, cache_dir: Path | None, quiet: bo
     from .packing import PackingError, load_or_build_pile
 
     scenario = _load(scenario_name, seed=seed)
-    try:
+    with cli_errors(PackingError):
         pile = load_or_build_pile(scenario, cache_dir, progress=None if quiet else _pack_progress())
-    except PackingError as exc:
-        raise click.ClickException(str(exc)) from None
     if not quiet and not pile.facts["cached"]:
         click.echo("", err=True)
     f = pile.facts
@@ -102,38 +93,32 @@ def run(scenario_name: str, seed: int | None, plate: str | None, duration: float
     """Run the plate loading of a scenario and write the frame log (live) to --out."""
     from .engine import BlowUpError
     from .log import claim_log
-    from .outputs import OutputError, refuse_overwriting_inputs
+    from .outputs import refuse_overwriting_inputs
     from .packing import PackingError
     from .run import check_log_size, run_scenario
 
-    scenario = _load(scenario_name, seed=seed, plate_position=plate, duration=duration,
+    scenario = _load(scenario_name, plate, seed=seed, duration=duration,
                      frame_interval=frame_interval, strength_reduction=strength_reduction, dt=dt)
+    if with_monitor and out == "-":
+        raise click.UsageError("--monitor needs --out LOG (pipe to `slopewatch monitor -` instead)")
     monitor = None
-    try:
+    with cli_errors():  # before any work: a bad output, an oversized log, a log another run writes
         refuse_overwriting_inputs([out], [scenario_name])
         check_log_size(scenario, max_log_gb * 1e9)
         if out != "-":
+            # with --monitor, emptied: the monitor must not attach to an older run's log
             claim_log(out, empty=with_monitor)
         if with_monitor:
-            if out == "-":
-                raise click.UsageError("--monitor needs --out LOG (pipe to `slopewatch monitor -` instead)")
             # A separate process, started by command line: the simulator never imports the monitor.
-            monitor = subprocess.Popen([sys.executable, "-m", "replay.cli", "monitor", out, "--follow"])
-    except (OutputError, ValueError) as exc:
-        raise click.ClickException(str(exc)) from None
-    except OSError as exc:
-        raise click.ClickException(_os_error(exc, out)) from None
+            monitor = subprocess.Popen([sys.executable, "-m", "slopewatch", "monitor", out, "--follow"])
     bar = None if quiet else _RunBar(scenario)
     try:
-        result = run_scenario(scenario, out, progress=bar, cache_dir=cache_dir, max_log_bytes=max_log_gb * 1e9)
-    except BlowUpError as exc:
-        raise click.ClickException(f"{exc}; the log up to then is in {out}") from None
-    except (PackingError, ValueError) as exc:
-        raise click.ClickException(str(exc)) from None
-    except BrokenPipeError:
-        raise click.ClickException(f"{out}: the reader closed the pipe") from None
-    except OSError as exc:
-        raise click.ClickException(_os_error(exc, out)) from None
+        with cli_errors(PackingError):
+            try:
+                result = run_scenario(scenario, out, progress=bar, cache_dir=cache_dir,
+                                      max_log_bytes=max_log_gb * 1e9)
+            except BlowUpError as exc:
+                raise click.ClickException(f"{exc}; the log up to then is in {out}") from None
     finally:
         if bar is not None:
             bar.close()
@@ -145,11 +130,6 @@ def run(scenario_name: str, seed: int | None, plate: str | None, duration: float
         f"{result.bonds_broken_shear} shear; E probe vy min {result.probe_min_vy * 1e3:.2f} mm/s at "
         f"{result.probe_min_vy_t:.3f} s; wall {result.wall_s:.1f} s "
         f"(frame output {100 * result.output_overhead:.1f}% of stepping)", err=True)
-
-
-def _os_error(exc: OSError, path: str) -> str:
-    """One line for a failed open/write: the file and the reason."""
-    return f"{exc.filename or path}: {exc.strerror or exc}"
 
 
 class _RunBar:

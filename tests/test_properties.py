@@ -152,7 +152,7 @@ class _Reached(ValueError):
        value=NUMBER_TEXT)
 def test_sim_run_numbers_end_in_one_line_or_a_valid_run(runner, tmp_path, monkeypatch, option, value):
     import sim.run
-    from replay.cli import main
+    from slopewatch.cli import main
 
     seen = []
 
@@ -186,7 +186,7 @@ def small_log(tmp_path_factory) -> Path:
                        st.floats(min_value=1e4, max_value=1e300).map(repr)),
        every=st.one_of(st.integers(-3, 50).map(str), st.just("x")))
 def test_replay_and_monitor_numbers(runner, small_log, speed, every):
-    from replay.cli import main
+    from slopewatch.cli import main
 
     before = hashlib.sha256(small_log.read_bytes()).hexdigest()
     for args in (["replay", str(small_log), "--speed", speed], ["monitor", str(small_log), "--every", every],

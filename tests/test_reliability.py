@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from monitor.synthetic import write_crack_log
-from replay.cli import main
+from slopewatch.cli import main
 from sim.frame import Frame, Particles
 from sim.log import LogDamageWarning, LogFormatError, LogWriter, open_log, read_stream
 from sim.scenario import Scenario, ScenarioError, load_scenario
@@ -177,7 +177,7 @@ def test_a_scenario_name_with_a_path_is_refused(tmp_path):
 
 
 def test_run_cache_names_stay_inside_the_runs_folder(tmp_path):
-    from replay.runs import run_log_path
+    from replay.studies.batch import run_log_path
 
     # a Scenario built in code skips validation: the file name is still made safe
     s = dataclasses.replace(load_scenario("quick"), name="../../ESCAPED")
@@ -467,7 +467,7 @@ def test_a_corrupt_cached_pile_is_rebuilt_with_a_warning(tmp_path, pile_cache, q
 
 
 def test_a_damaged_cached_run_log_is_not_reused(tmp_path, crack_log):
-    from replay.runs import RunCacheWarning, is_finished_log
+    from replay.studies.batch import RunCacheWarning, is_finished_log
 
     path = tmp_path / "run.mcap"
     shutil.copy(crack_log, path)
@@ -481,7 +481,7 @@ def test_a_damaged_cached_run_log_is_not_reused(tmp_path, crack_log):
 
 def test_a_closed_output_pipe_gives_one_line(crack_log):
     reader = "import sys; sys.stdin.close()"  # the reader goes away before reading
-    shell = (f"{sys.executable} -m replay.cli monitor --json {crack_log} | "
+    shell = (f"{sys.executable} -m slopewatch monitor --json {crack_log} | "
              f"{sys.executable} -c '{reader}'; exit ${{PIPESTATUS[0]}}")
     result = subprocess.run(shell, shell=True, executable="/bin/bash", capture_output=True, text=True,
                             env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)

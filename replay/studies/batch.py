@@ -1,29 +1,130 @@
-"""Many simulations: a cache of finished run logs, and running the missing ones in parallel.
+"""Batch plumbing for the studies: where runs execute, the run-log cache, and packing piles once.
 
-A run is identified by its scenario (every parameter, seed and strength-reduction factor
-included) and the simulator's code, so a log made before is reused only when it would come
-out the same (the simulator is deterministic). Logs live in ``runs_dir`` (default
-``$SLOPEWATCH_CACHE/runs`` or ``~/.cache/slopewatch/runs``).
+* :func:`executor` -- inline, a local process pool, or a Dask cluster; all three are
+  :class:`concurrent.futures.Executor` objects, so the code that submits runs is the same
+  whichever is used. A Dask cluster (``pip install 'slopewatch[cluster]'``) is reached by its
+  scheduler address, e.g. ``tcp://HOST:8786``; its workers must have slopewatch installed and
+  share the run folder.
+* :func:`ensure_runs` -- a run is identified by its scenario (every parameter, seed and
+  strength-reduction factor included) and the simulator's code, so a log made before is
+  reused only when it would come out the same (the simulator is deterministic). Logs live in
+  ``runs_dir`` (default :func:`sim.cache_dir` ``("runs")``).
+* :func:`pack_piles` -- the one "pack each pile once, before any parallel run needs it" loop
+  of validate, srm and sweep.
+* :func:`error_line` -- the one-line form of an exception that a failed run is recorded by.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import multiprocessing
 import os
 import re
 import warnings
-from concurrent.futures import Executor, as_completed
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Iterable, Iterator, Sequence
 
+from sim import cache_dir as _cache_dir
 from sim.scenario import Scenario
+
+__all__ = ["InlineExecutor", "RunOutcome", "default_runs_dir", "default_workers", "ensure_runs",
+           "RunCacheWarning", "error_line", "executor", "is_finished_log", "pack_piles", "run_key", "run_log_path",
+           "simulate_to", "simulator_fingerprint"]
+
+
+def error_line(exc: BaseException) -> str:
+    """``"TypeName: first line of the message"``: how a failed run is recorded."""
+    return f"{type(exc).__name__}: {exc}".splitlines()[0]
+
+
+# --- where runs execute ---------------------------------------------------------------------
+
+
+class InlineExecutor(Executor):
+    """Runs each task at submit time in this process (``--workers 1``)."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        fut: Future = Future()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # delivered through the future, as a pool would
+            fut.set_exception(exc)
+        return fut
+
+
+def _one_numba_thread() -> None:
+    # Several workers share the cores: each takes one, so they do not oversubscribe them.
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+
+
+def default_workers() -> int:
+    """The number of cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+@contextlib.contextmanager
+def executor(workers: int | None = None, scheduler: str | None = None) -> Iterator[Executor]:
+    """An executor for runs: Dask at ``scheduler``, else ``workers`` local processes.
+
+    ``workers`` defaults to the number of cores (:func:`default_workers`); 1 runs inline (no
+    subprocess).
+    """
+    if scheduler is not None:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise RuntimeError("--scheduler needs Dask: pip install 'slopewatch[cluster]'") from None
+        try:
+            client = Client(scheduler, timeout="10s")
+        except OSError as exc:
+            raise RuntimeError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        with client:
+            yield client.get_executor(pure=False)
+        return
+    n = default_workers() if workers is None else workers
+    if n < 1:
+        raise ValueError(f"workers must be >= 1, got {n}")
+    if n == 1:
+        yield InlineExecutor()
+        return
+    # spawn, not fork: forking a process whose numba thread pool is running can hang the child
+    with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_one_numba_thread) as pool:
+        yield pool
+
+
+def pack_piles(scenarios: Iterable[Scenario], cache_dir: Path | None = None,
+               on_pack: Callable[[Scenario], None] | None = None) -> None:
+    """Pack (or find in the cache) every distinct pile of ``scenarios``, once each.
+
+    Done before a parallel pool starts, so two workers never pack the same pile at once.
+    ``on_pack`` is called with the first scenario of each distinct pile, before it is packed.
+    """
+    from sim.packing import load_or_build_pile, pile_key
+
+    packed = set()
+    for s in scenarios:
+        key = pile_key(s)
+        if key not in packed:
+            packed.add(key)
+            if on_pack:
+                on_pack(s)
+            load_or_build_pile(s, cache_dir)
+
+
+# --- the run-log cache ------------------------------------------------------------------------
 
 
 def default_runs_dir() -> Path:
-    root = os.environ.get("SLOPEWATCH_CACHE")
-    return Path(root) / "runs" if root else Path.home() / ".cache" / "slopewatch" / "runs"
+    """The run-log cache: ``$SLOPEWATCH_CACHE/runs`` or ``~/.cache/slopewatch/runs``."""
+    return _cache_dir("runs")
 
 
 def simulator_fingerprint() -> str:
@@ -116,7 +217,7 @@ def simulate_to(scenario_dict: dict, log: str, cache_dir: str | None = None) -> 
     try:
         run_scenario(scenario, tmp, cache_dir=cache_dir)
     except Exception as exc:  # recorded, not fatal: other runs go on
-        return f"{type(exc).__name__}: {exc}".splitlines()[0]
+        return error_line(exc)
     os.replace(tmp, log)
     return None
 
@@ -126,13 +227,11 @@ def ensure_runs(scenarios: Sequence[Scenario], *, runs_dir: Path | None = None,
                 on_done: Callable[[RunOutcome], None] | None = None) -> list[RunOutcome]:
     """Make sure every scenario has a finished log, simulating the missing ones on ``pool``.
 
-    ``pool`` is any executor from :func:`replay.execute.executor` (inline by default). The
-    packed piles should exist before a parallel pool starts
-    (:func:`sim.packing.load_or_build_pile`), or two workers may pack the same pile at once.
+    ``pool`` is any executor from :func:`executor` (inline by default). The packed piles
+    should exist before a parallel pool starts (:func:`pack_piles`), or two workers may pack
+    the same pile at once.
     Returns the outcomes in the order of ``scenarios``.
     """
-    from .execute import InlineExecutor
-
     runs_dir = runs_dir or default_runs_dir()
     runs_dir.mkdir(parents=True, exist_ok=True)
     pool = pool or InlineExecutor()
@@ -156,6 +255,6 @@ def ensure_runs(scenarios: Sequence[Scenario], *, runs_dir: Path | None = None,
         try:
             err = fut.result()
         except Exception as exc:  # the worker itself died
-            err = f"{type(exc).__name__}: {exc}".splitlines()[0]
+            err = error_line(exc)
         done(k, RunOutcome(s, log, reused=False, error=err))
     return [outcomes[k] for k in range(len(scenarios))]
