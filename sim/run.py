@@ -216,7 +216,7 @@ def run_scenario(scenario: Scenario, out: str | Path | IO[bytes], *, pile=None,
     check_log_size(scenario, max_log_bytes, particles=pile.n_particles)
     engine = pile.engine(scenario)
     dt, steps_per_frame = aligned_dt(engine.dt, scenario.run.frame_interval)
-    scenario.check_plate_step(dt)
+    scenario.check_time_step(dt)
     run_scenario_ = replace(scenario, run=replace(scenario.run, dt=dt))
     if dt != engine.dt:
         engine = pile.engine(run_scenario_)

@@ -385,14 +385,22 @@ class Scenario:
             if not ok or (isinstance(ok, float) and math.isnan(ok)):
                 raise ScenarioError(f"{source}: {name} {why}")
         if self.run.dt > 0:
-            self.check_plate_step(self.run.dt, source)
+            self.check_time_step(self.run.dt, source)
 
-    def check_plate_step(self, dt: float, source: str = "scenario") -> None:
-        """Refuse a plate that moves a grain radius or more in one time step ``dt`` (s).
+    def check_time_step(self, dt: float, source: str = "scenario") -> None:
+        """Refuse a time step ``dt`` (s) the run cannot use.
 
-        Such a plate passes through the grains between two contact checks and loads nothing
-        (a speed of 1e9 mm/s ran with no force on the plate).
+        A plate that moves a grain radius or more in one step passes through the grains
+        between two contact checks and loads nothing (a speed of 1e9 mm/s ran with no force
+        on the plate); below :data:`MIN_DT` or above :data:`MAX_STEPS` steps the run would
+        overflow or not end in any useful time.
         """
+        if not dt >= MIN_DT:
+            raise ScenarioError(f"{source}: run.dt = {dt:g} s is below {MIN_DT:g} s")
+        steps = self.run.duration / dt
+        if steps > MAX_STEPS:
+            raise ScenarioError(f"{source}: run.duration {self.run.duration:g} s at dt {dt:.3g} s is {steps:.3g} "
+                                f"time steps, more than {MAX_STEPS:.0e}: shorten the run or lengthen dt")
         step = self.plate.speed * dt
         radius = self.pile.particle_diameter * (1 - self.pile.diameter_spread) / 2
         if step >= radius:
@@ -424,6 +432,11 @@ _SECTIONS = {"box": Box, "pile": Pile, "material": Material, "bond": Bond, "plat
 #: no leading dot.
 _SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 _SAFE_POSITION = re.compile(r"[A-Za-z0-9_-]{1,16}")
+#: Smallest time step, s: far below any stable step of mm grains (about 1e-6 s), and above
+#: what overflows the engine's speed limit.
+MIN_DT = 1e-12
+#: Most time steps one run may take (the paper's run takes about 2e6).
+MAX_STEPS = 1e9
 #: Sections a scenario file must have: where the pile is, what loads it and for how long. The
 #: others (material, bond, probe_e, packing) default to the paper's Tab. 1-2 values.
 REQUIRED_SECTIONS = ("box", "pile", "plate", "run")

@@ -354,10 +354,10 @@ def test_dev_null_is_not_a_scenario():
 
 def test_a_plate_crossing_a_grain_radius_per_step_is_refused_at_run_time():
     s = load_scenario("quick")
-    s.check_plate_step(2e-6)  # the quick run's automatic step: 40 nm per step
+    s.check_time_step(2e-6)  # the quick run's automatic step: 40 nm per step
     fast = dataclasses.replace(s, plate=dataclasses.replace(s.plate, speed=1e6))  # 1e9 mm/s
     with pytest.raises(ScenarioError, match="plate.speed = 1e\\+09 mm/s moves the plate"):
-        fast.check_plate_step(2e-6)
+        fast.check_time_step(2e-6)
 
 
 # --- tracebacks -> one line ---------------------------------------------------------------------
@@ -417,6 +417,8 @@ def test_non_utf8_toml_files_are_one_line(runner, log, tmp_path):
     ("--strength-reduction", "inf", "strength_reduction must be a finite number"),
     ("--duration", "1e300", "above the 5 GB limit"),
     ("--frame-interval", "1e-9", "above the 5 GB limit"),
+    ("--dt", "1e-300", "run.dt = 1e-300 s is below 1e-12 s"),
+    ("--dt", "1e-11", "time steps, more than 1e+09"),
 ])
 def test_sim_run_numbers_are_checked_before_any_work(runner, tmp_path, option, value, message):
     t0 = time.monotonic()
