@@ -516,3 +516,19 @@ def test_packing_without_gravity_is_refused(tmp_path):
                                packing=dataclasses.replace(s.packing, settle_time=1e9))
     with pytest.raises(PackingError, match="settling is limited"):
         build_bed(slow)
+
+
+def test_a_fifo_given_as_a_log_file_is_refused_not_waited_on(runner, tmp_path):
+    fifo = tmp_path / "pipe.mcap"
+    os.mkfifo(fifo)
+    for command in (["log", "info", str(fifo)], ["replay", str(fifo)], ["monitor", str(fifo)]):
+        one_line_error(runner.invoke(main, command), "not a regular file")
+
+
+def test_a_sweep_of_too_many_runs_is_refused(runner, tmp_path):
+    spec = tmp_path / "big.toml"
+    seeds = ", ".join(str(k) for k in range(200))
+    spec.write_text(f'scenario = "quick"\n[parameters]\nseed = [{seeds}]\n"plate.speed_mm_s" = [{seeds}]\n')
+    one_line_error(runner.invoke(main, ["sweep", str(spec), "--out", str(tmp_path / "o")]),
+                   "40000 combinations, more than 10000")
+    assert not (tmp_path / "o").exists()

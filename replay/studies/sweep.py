@@ -72,6 +72,10 @@ class SweepSpec:
         return scenario_from_toml(data, f"{self.source} [{where}]")
 
 
+#: Most runs one sweep spec may ask for (each is a simulation).
+MAX_RUNS = 10_000
+
+
 def load_sweep(path: str | Path) -> SweepSpec:
     """Read and check a sweep spec; every combination is built once here to fail early."""
     path = Path(path)
@@ -82,6 +86,9 @@ def load_sweep(path: str | Path) -> SweepSpec:
     for key, values in params.items():
         if not isinstance(values, list) or not values:
             raise SweepError(f"{path}: parameters.{key} must be a non-empty list of values")
+    runs = math.prod(len(v) for v in params.values())
+    if runs > MAX_RUNS:
+        raise SweepError(f"{path}: {runs} combinations, more than {MAX_RUNS}: split the sweep")
     name = str(data.get("scenario", "paper"))
     ref = name if name in builtin_scenarios() else str((path.parent / name))
     try:

@@ -25,6 +25,7 @@ import dataclasses
 import functools
 import math
 import os
+import stat
 import struct
 import warnings
 from pathlib import Path
@@ -77,6 +78,8 @@ class LogFile(ReaderBase):
         self.path = Path(path)
         self.name = str(self.path)
         try:
+            if not stat.S_ISREG(os.stat(self.path).st_mode):  # a FIFO would block the open for ever
+                raise LogFormatError(f"{self.name}: not a regular file (read a pipe or stdin as -)")
             self._file = open(self.path, "rb")
         except FileNotFoundError:
             raise FileNotFoundError(f"{self.name}: no such log file") from None
