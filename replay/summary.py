@@ -18,10 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from .session import ReplayResult
+from typing import Any
 
 
 def _minus(a: float | None, b: float | None) -> float | None:
@@ -61,8 +58,9 @@ class RunSummary:
     strength_reduction: float
 
     @classmethod
-    def from_replay(cls, result: "ReplayResult") -> "RunSummary":
-        """The summary of a :class:`~replay.session.ReplayResult`."""
+    def from_replay(cls, result) -> "RunSummary":
+        """The summary of a :class:`~replay.session.ReplayResult` (its monitor summary, slip
+        surfaces, bond breaks and scenario)."""
         from .response import break_burst_time
 
         s, slip, scenario = result.summary, result.slip, result.scenario

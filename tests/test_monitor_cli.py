@@ -40,7 +40,19 @@ def test_json_and_table_outputs(runner, log_path, tmp_path):
     assert summary["alarm_time_s"] == pytest.approx(CRACK * 1e-3)
     import pyarrow.parquet as pq
     assert pq.read_table(out).num_rows == 5 * FRAMES
-    assert (tmp_path / "m.mcap").stat().st_size > 0
+    from mcap.reader import make_reader
+
+    with open(tmp_path / "m.mcap", "rb") as f:  # the stock reader: a standard MCAP file
+        messages = [(c.topic, m.log_time, json.loads(m.data)) for _, c, m in make_reader(f).iter_messages()]
+    topics = [t for t, _, _ in messages]
+    assert {t: topics.count(t) for t in set(topics)} == {
+        **{f"/monitor/metrics/{r}": FRAMES for r in ("I", "II", "III", "IV", "V")},
+        "/monitor/alarm": 1, "/monitor/summary": 1}
+    (_, alarm_ns, alarm), = [m for m in messages if m[0] == "/monitor/alarm"]
+    assert alarm["region"] == "II" and alarm["onset_time_s"] == pytest.approx(CRACK * 1e-3)
+    assert alarm_ns == round(alarm["detected_time_s"] * 1e9)
+    summary_msg = [d for t, _, d in messages if t == "/monitor/summary"][0]
+    assert summary_msg["alarm_time_s"] == summary["alarm_time_s"] and summary_msg["frames"] == FRAMES
 
 
 def test_stdin_stream(runner, log_path):

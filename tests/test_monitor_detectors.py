@@ -70,10 +70,14 @@ def test_a_spike_is_not_sustained():
 def test_warmup_holds_the_alarm_back():
     x = noisy(100, 4)
     x[10:] += 5.0                              # before a 20-sample warm-up ends
-    a = feed(JumpDetector(warmup=20), x).alarm
-    assert a is None or a.onset_index >= 20
+    # the jump lands inside the warm-up, so it becomes part of the baseline: no alarm
+    assert feed(JumpDetector(warmup=20), x).alarm is None
     # the default warm-up (5 samples) sees it at once: a crack can come early in a run
     assert feed(JumpDetector(), x).alarm.onset_index == 10
+    # after the warm-up the same detector fires on the next jump, against the raised baseline
+    x[60:] += 5.0
+    a = feed(JumpDetector(warmup=20), x).alarm
+    assert a.onset_index == 60 and a.before == pytest.approx(15.0, abs=0.1)
 
 
 def test_nan_values_carry_no_information():

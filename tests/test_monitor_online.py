@@ -130,17 +130,41 @@ def test_settings_are_checked(scenario):
 
 
 def test_other_metrics_can_be_watched(scenario, records):
-    mon = Monitor(scenario, watch=[("II", "avg_shortest_path"), ("II", "efficiency")],
-                  detector_factory=lambda: JumpDetector(direction="both"))
-    alarms = [e for e in all_events(mon, records) if isinstance(e, AlarmEvent)]
-    assert {a.metric for a in alarms} <= {"avg_shortest_path", "efficiency"}
-    assert mon.summary().alarm_metric == "avg_shortest_path"
+    """Each watched (region, metric) gets its own detector: the largest component's average
+    shortest path jumps with the crack as the whole region's does, the component count does
+    not change at the crack; the summary's alarm is the first watched series."""
+    watch = [("II", "avg_shortest_path"), ("II", "largest_component_avg_shortest_path"), ("II", "efficiency")]
+    mon = Monitor(scenario, watch=watch)
+    alarms = {a.metric: a.alarm for a in all_events(mon, records) if isinstance(a, AlarmEvent)}
+    assert set(alarms) == {"avg_shortest_path", "largest_component_avg_shortest_path"}
+    assert all(a.onset_index == CRACK and a.direction == "increase" for a in alarms.values())
+    assert set(mon.detectors) == set(watch)
+    s = mon.summary()
+    assert s.alarm_metric == "avg_shortest_path" and s.alarm_time_s == pytest.approx(CRACK * 1e-3)
 
 
-def test_current_membership_runs(scenario, records):
-    mon = Monitor(scenario, membership="current")
-    events = all_events(mon, records[:10])
-    assert len([e for e in events if isinstance(e, MetricsEvent)]) == 5 * 5
+def test_current_membership_follows_the_grains(scenario, records):
+    """With membership "current" a grain counts in the region it is in now; with "initial" in
+    the one it started in. Moving every grain 30 mm to the right moves grains across region
+    borders: the node counts follow the new positions (counted here with Region.contains)."""
+    first = records[0]
+    p = first.particles
+    moved_p = type(p).from_arrays(id=p.id, x=p.x + 0.03, y=p.y, vx=p.vx, vy=p.vy, omega=p.omega,
+                                  radius=p.radius)
+    moved = Frame(1, first.t + 0.001, moved_p, first.contacts)
+    nodes = {}
+    for mode in ("initial", "current"):
+        mon = Monitor(scenario, membership=mode)
+        events = [e for f in (first, moved) for e in mon.process(f) if isinstance(e, MetricsEvent)]
+        nodes[mode] = {(e.frame, e.region): e.metrics.nodes for e in events}
+    layout = Monitor(scenario).layout
+    for region in layout.regions:
+        before = int(region.contains(p.x, p.y).sum())
+        after = int(region.contains(moved_p.x, moved_p.y).sum())
+        assert nodes["initial"][(0, region.name)] == nodes["current"][(0, region.name)] == before
+        assert nodes["initial"][(1, region.name)] == before
+        assert nodes["current"][(1, region.name)] == after
+    assert any(nodes["current"][(1, r)] != nodes["initial"][(1, r)] for r in layout.names)
 
 
 def test_sinks(scenario, records, tmp_path):

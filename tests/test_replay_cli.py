@@ -2,9 +2,16 @@ from slopewatch.cli import main
 
 
 def test_help_lists_commands(runner):
+    from slopewatch.cli import SUBCOMMANDS
+
     result = runner.invoke(main, ["--help"])
     assert result.exit_code == 0, result.output
-    assert "slopewatch" in result.output
+    listed = result.output.split("Commands:")[1].splitlines()
+    names = [line.split()[0] for line in listed if line.strip()]
+    assert names == sorted(SUBCOMMANDS) == ["demo", "log", "monitor", "replay", "sim", "srm", "sweep", "validate"]
+    for name in names:  # and each resolves to a command whose own --help works
+        sub = runner.invoke(main, [name, "--help"])
+        assert sub.exit_code == 0 and "Usage:" in sub.output, (name, sub.output)
 
 
 def test_help_imports_no_heavy_modules():

@@ -20,3 +20,9 @@ def test_demo_runs_sim_and_live_monitor_as_two_processes(tmp_path, pile_cache, q
     assert result.summary.status == "finished" and result.summary.frames > 10
     assert any(line.startswith("E probe peak downward velocity at") for line in lines)
     assert "summary:" in out.getvalue() and "  II  <k>=" in out.getvalue()
+    # the showcase: the alarm fires (printed live), ahead of the E velocity peak
+    s = result.summary
+    assert s.alarm_time_s is not None and s.alarm_region == "II"
+    assert s.e_peak_time_s is not None and s.alarm_time_s < s.e_peak_time_s
+    assert sum(line.startswith("ALARM t=") for line in out.getvalue().splitlines()) == 1
+    assert any(line.startswith("E probe peak") and "alarm onset at none" not in line for line in lines)

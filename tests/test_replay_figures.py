@@ -7,7 +7,6 @@ import numpy as np  # noqa: E402
 
 from replay import figures  # noqa: E402
 from sim.frame import BondBreak  # noqa: E402
-from tests.test_replay_response import _hex_pile, _lattice_frame  # noqa: E402
 
 
 def test_e_velocity_marks_alarm_and_peak(tmp_path):
@@ -22,13 +21,13 @@ def test_e_velocity_marks_alarm_and_peak(tmp_path):
     plt.close("all")
 
 
-def test_metric_timing_network_field_and_breaks_draw():
+def test_metric_timing_network_field_and_breaks_draw(lattice_frame, hex_pile):
     t = np.linspace(0, 1, 11)
     ax = figures.plot_metric({"II": (t, t), "III": (t, 2 * t)}, metric="avg_shortest_path")
     assert len(ax.get_lines()) == 2 and ax.get_ylabel() == "avg shortest path"
     ax = figures.plot_timing([-52.5, -62.5, -82.5], [0.2, 0.3, None], [0.21, 0.3, 0.5], labels="ABD")
     assert ax.get_xlabel() == "plate position x (mm)"
-    frame = _lattice_frame(_hex_pile(nx=6, ny=4), 0.003)
+    frame = lattice_frame(hex_pile(nx=6, ny=4), 0.003)
     edges = np.column_stack([frame.contacts.i, frame.contacts.j])
     region_of = np.where(frame.particles.x < 0.009, 0, 1)
     ax = figures.plot_force_network(frame, edges, region_of=region_of, region_names=["I", "II"])

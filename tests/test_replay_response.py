@@ -7,25 +7,6 @@ from replay.response import crack_surface, displacement, e_peak, fit_line_angle,
 from sim.frame import BondBreak, Contacts, Frame, Particles, ProbeSample
 
 
-def _lattice_frame(positions: np.ndarray, d: float, index: int = 0, t: float = 0.0) -> Frame:
-    n = len(positions)
-    parts = Particles.from_arrays(id=np.arange(n), x=positions[:, 0], y=positions[:, 1],
-                                  vx=np.zeros(n), vy=np.zeros(n), omega=np.zeros(n),
-                                  radius=np.full(n, d / 2))
-    diff = positions[:, None, :] - positions[None, :, :]
-    dist = np.linalg.norm(diff, axis=2)
-    i, j = np.nonzero(np.triu(dist < 1.01 * d, k=1))
-    m = len(i)
-    cons = Contacts.from_arrays(i=i, j=j, fn=np.ones(m), fn_contact=np.ones(m), fn_bond=np.zeros(m),
-                                ft=np.zeros(m), bonded=np.ones(m))
-    return Frame(index=index, t=t, particles=parts, contacts=cons)
-
-
-def _hex_pile(d=0.003, nx=40, ny=25):
-    pts = [((ix + 0.5 * (iy % 2)) * d, iy * d * math.sqrt(3) / 2) for iy in range(ny) for ix in range(nx)]
-    return np.array(pts)
-
-
 def _moved_frame(first: Frame, moved: np.ndarray) -> Frame:
     p = first.particles
     return Frame(index=1, t=1.0, contacts=first.contacts, particles=Particles.from_arrays(
@@ -33,13 +14,13 @@ def _moved_frame(first: Frame, moved: np.ndarray) -> Frame:
 
 
 @pytest.mark.parametrize("position, angle", [("A", 50.0), ("B", 40.0), ("C", 31.0)])
-def test_slip_surface_recovers_the_angle_of_a_sliding_wedge(position, angle):
+def test_slip_surface_recovers_the_angle_of_a_sliding_wedge(position, angle, lattice_frame, hex_pile):
     from monitor.synthetic import hex_pile_positions
     from sim.scenario import load_scenario
 
     s = load_scenario("paper").with_overrides(plate_position=position)
     pos, spacing = hex_pile_positions(s, 1400)
-    first = _lattice_frame(pos, spacing)
+    first = lattice_frame(pos, spacing)
     # The wedge above a plane from the plate's slope-side edge on the top, at `angle`, slides
     # down along it by two grain diameters. (A plane steeper than the 55 deg face would not
     # come out on the face, so A is tried at 50 deg, not the paper's 63.)
@@ -58,22 +39,22 @@ def test_slip_surface_recovers_the_angle_of_a_sliding_wedge(position, angle):
     assert slip.sliding.sum() == above.sum()
 
 
-def test_no_slip_when_nothing_moves_or_the_crest_heaves():
+def test_no_slip_when_nothing_moves_or_the_crest_heaves(lattice_frame, hex_pile):
     from monitor.synthetic import hex_pile_positions
     from sim.scenario import load_scenario
 
     s = load_scenario("paper").with_overrides(plate_position="D")
     pos, spacing = hex_pile_positions(s, 1400)
-    f = _lattice_frame(pos, spacing)
+    f = lattice_frame(pos, spacing)
     assert slip_surface(f, f, s, min_displacement=0.003, min_crest_drop=0.003) is None
     heaved = pos.copy()
     heaved[pos[:, 0] > s.plate.x] += np.array([0.004, 0.002])  # pushed towards the slope and up
     assert slip_surface(f, _moved_frame(f, heaved), s, min_displacement=0.003, min_crest_drop=0.003) is None
 
 
-def test_displacement_matches_ids_not_order():
-    pos = _hex_pile(nx=3, ny=2)
-    f0 = _lattice_frame(pos, 0.003)
+def test_displacement_matches_ids_not_order(lattice_frame, hex_pile):
+    pos = hex_pile(nx=3, ny=2)
+    f0 = lattice_frame(pos, 0.003)
     p = f0.particles
     order = np.arange(len(pos))[::-1]
     f1 = Frame(index=1, t=0.1, contacts=f0.contacts, particles=Particles.from_arrays(
@@ -93,7 +74,7 @@ def test_fit_line_angle_horizontal_and_vertical():
     assert fit_line_angle(np.array([[0, 0], [0, 1], [0, 2.0]]))[0] == pytest.approx(90.0)
 
 
-def _crack_case(position, angle, reach=1.0, slide=0.003, gap=0.0):
+def _crack_case(lattice_frame, position, angle, reach=1.0, slide=0.003, gap=0.0):
     """A hex pile, a line of bond breaks from the plate's slope-side edge at ``angle`` running
     ``reach`` of the way to the face (with an unbroken stretch of ``gap`` m in the middle),
     and the soil above the line moved ``slide`` m down along it."""
@@ -102,7 +83,7 @@ def _crack_case(position, angle, reach=1.0, slide=0.003, gap=0.0):
 
     s = load_scenario("paper").with_overrides(plate_position=position)
     pos, spacing = hex_pile_positions(s, 1400)
-    first = _lattice_frame(pos, spacing)
+    first = lattice_frame(pos, spacing)
     edge_x = s.plate.x + s.plate.width / 2
     a = math.radians(angle)
     # where the line meets the face: top - (x - edge) tan(a) = top - (x - crest) tan(face)
@@ -120,10 +101,10 @@ def _crack_case(position, angle, reach=1.0, slide=0.003, gap=0.0):
 
 
 @pytest.mark.parametrize("position, angle", [("A", 45.0), ("B", 40.0), ("C", 31.0)])
-def test_crack_surface_recovers_the_angle_of_a_crack_from_the_plate_to_the_face(position, angle):
+def test_crack_surface_recovers_the_angle_of_a_crack_from_the_plate_to_the_face(position, angle, lattice_frame):
     # (A at 45 deg: a crack from A's plate at 50 deg or more would run within a grain of the
     # 55 deg face all the way down)
-    s, breaks, first, last = _crack_case(position, angle, gap=0.007)  # a 7 mm unbroken stretch
+    s, breaks, first, last = _crack_case(lattice_frame, position, angle, gap=0.007)  # a 7 mm unbroken stretch
     crack = crack_surface(breaks, first, last, s)
     assert crack is not None
     assert crack.angle_deg == pytest.approx(angle, abs=3.0)
@@ -132,9 +113,9 @@ def test_crack_surface_recovers_the_angle_of_a_crack_from_the_plate_to_the_face(
     assert crack.breaks.tolist() == list(range(len(crack.breaks))) and len(crack.breaks) > len(breaks) / 2
 
 
-def test_crack_surface_is_the_crack_when_it_first_ran_through():
+def test_crack_surface_is_the_crack_when_it_first_ran_through(lattice_frame):
     # later breaks further down the face (the slid mass breaking up) do not move its toe
-    s, breaks, first, last = _crack_case("B", 40.0)
+    s, breaks, first, last = _crack_case(lattice_frame, "B", 40.0)
     crack = crack_surface(breaks, first, last, s)
     debris = [BondBreak(t=0.5, i=0, j=1, mode="tension", x=crack.toe[0] + 0.002 * k,
                         y=crack.toe[1] - 0.002 * k * math.tan(math.radians(55))) for k in range(1, 15)]
@@ -142,22 +123,22 @@ def test_crack_surface_is_the_crack_when_it_first_ran_through():
     assert later.toe.tolist() == crack.toe.tolist() and later.time == crack.time == 0.1
 
 
-def test_no_crack_surface_when_the_crack_stops_short_or_the_face_did_not_slide():
-    s, breaks, first, last = _crack_case("B", 40.0, reach=0.3)
+def test_no_crack_surface_when_the_crack_stops_short_or_the_face_did_not_slide(lattice_frame):
+    s, breaks, first, last = _crack_case(lattice_frame, "B", 40.0, reach=0.3)
     assert crack_surface(breaks, first, last, s) is None  # ends inside the pile
-    s, breaks, first, last = _crack_case("C", 31.0, gap=0.015)
+    s, breaks, first, last = _crack_case(lattice_frame, "C", 31.0, gap=0.015)
     assert crack_surface(breaks, first, last, s) is None  # two cracks 15 mm apart are not one
-    s, breaks, first, last = _crack_case("B", 40.0, slide=0.0001)
+    s, breaks, first, last = _crack_case(lattice_frame, "B", 40.0, slide=0.0001)
     assert crack_surface(breaks, first, last, s) is None  # through, but the face moved 0.1 mm
-    s, breaks, first, last = _crack_case("B", 40.0, slide=-0.003)
+    s, breaks, first, last = _crack_case(lattice_frame, "B", 40.0, slide=-0.003)
     assert crack_surface(breaks, first, last, s) is None  # pushed up the slope: heave
     assert crack_surface([], first, last, s) is None
 
 
-def test_crack_surface_follows_the_boundary_of_the_slid_block_not_a_crack_inside_it():
+def test_crack_surface_follows_the_boundary_of_the_slid_block_not_a_crack_inside_it(lattice_frame):
     # first a shallow crack at 25 deg runs through inside the block (both grains of each broken
     # bond move), then the block slides on a deeper crack at 40 deg (one grain of each bond moves)
-    s, deep, first, last = _crack_case("B", 40.0)
+    s, deep, first, last = _crack_case(lattice_frame, "B", 40.0)
     pos = np.column_stack([first.particles.x, first.particles.y])
     edge_x = s.plate.x + s.plate.width / 2
     above = pos[:, 1] > s.pile_top_y - (pos[:, 0] - edge_x) * math.tan(math.radians(40.0))
@@ -167,7 +148,7 @@ def test_crack_surface_follows_the_boundary_of_the_slid_block_not_a_crack_inside
         d[above != side] = np.inf
         return int(np.argmin(d))
 
-    _, shallow, _, _ = _crack_case("B", 25.0)
+    _, shallow, _, _ = _crack_case(lattice_frame, "B", 25.0)
     internal = [BondBreak(t=0.1, i=nearest((b.x, b.y), True), j=nearest((b.x + 0.003, b.y), True),
                           mode="shear", x=b.x, y=b.y) for b in shallow]
     boundary = [BondBreak(t=0.2, i=nearest((b.x, b.y), True), j=nearest((b.x, b.y), False),

@@ -65,16 +65,31 @@ def test_local_pool_and_dask_cluster_give_identical_rows(tmp_path, spec_file, pi
 
 
 def test_srm_on_quick_runs_consistent_bisection(tmp_path, pile_cache, quick_pile):
+    """Each run's verdict is read back from its own log (the E probe's mean speed over the
+    last 5 % of the run against the threshold), and the bisection is consistent with the
+    verdicts: every failed k above every stable one, F_s the largest stable k."""
+    import math
+
+    from sim.frame import Frame, ProbeSample
+    from sim.log import open_log
+
     base = load_scenario("quick").with_overrides(duration=0.02, frame_interval=0.002)
     result = srm(base, positions=["A"], k_min=1.0, k_max=4.0, tolerance=1.5, velocity_threshold=1e-3,
                  workers=1, runs_dir=tmp_path, cache_dir=pile_cache)
     j = result.to_dict()
     b = result.positions["A"]
-    assert b.done and j["positions"]["A"]["runs"] == len(b.history) >= 1
+    assert b.done and j["positions"]["A"]["runs"] == len(b.history) == len(j["runs"]) >= 1
     for r in j["runs"]:
-        assert r["failed"] == (r["final_e_speed_m_s"] > 1e-3)
-    if b.history[0] == (1.0, True):  # still moving at k = 1 when the short run ends: F_s < k_min
-        assert j["fs"] is None and len(b.history) == 1
-    else:
-        assert 1.0 <= j["fs"] <= 4.0
+        with open_log(r["log"]) as log:
+            assert log.scenario["strength_reduction"] == r["k"]
+            t_end = max(rec.t for rec in log.records() if isinstance(rec, Frame))
+            tail = [math.hypot(p.vx, p.vy) for p in log.scalars(ProbeSample) if p.t >= t_end - 0.05 * 0.02]
+        speed = sum(tail) / len(tail)
+        assert r["final_e_speed_m_s"] == pytest.approx(speed, rel=1e-12)
+        assert r["failed"] == (speed > 1e-3)
+    stable = [r["k"] for r in j["runs"] if not r["failed"]]
+    failed = [r["k"] for r in j["runs"] if r["failed"]]
+    assert not stable or not failed or max(stable) < min(failed)
+    assert j["fs"] == (max(stable) if stable else None)
+    assert all(1.0 <= r["k"] <= 4.0 for r in j["runs"])
     json.dumps(j)

@@ -93,8 +93,10 @@ def test_momentum_conserved_in_free_many_body_collision(base):
         return lin, ang
 
     lin0, ang0 = momenta()
+    ke0 = eng.kinetic_energy()
     eng.advance(3000)
-    assert len(eng.contacts()) > 0 or eng.kinetic_energy() > 0
+    # the grains did collide (restitution 0.5 took energy away), and none is lost to a wall
+    assert eng.kinetic_energy() < 0.9 * ke0
     lin1, ang1 = momenta()
     scale = np.sum(m * np.abs(vel).sum(1))
     assert np.allclose(lin1, lin0, atol=1e-12 * scale)

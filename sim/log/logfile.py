@@ -143,11 +143,9 @@ class LogFile(ReaderBase):
         summary = memoryview(self._read_at(summary_start, footer_at - summary_start))
         try:
             for op, body in Cursor(summary).records():
-                if op == Opcode.SCHEMA:
-                    d.read_schema(body)
-                elif op == Opcode.CHANNEL:
-                    d.read_channel(body)
-                elif op == Opcode.CHUNK_INDEX:
+                if d.read_definition(op, body):
+                    continue
+                if op == Opcode.CHUNK_INDEX:
                     start, end, chunk_at, chunk_len = body.u64(), body.u64(), body.u64(), body.u64()
                     offsets_end = body.pos + body.u32()
                     channels = set()

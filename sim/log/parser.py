@@ -272,6 +272,16 @@ class Decoder:
             raise LogFormatError(f"{self.name}: not a slopewatch log (no {METADATA_NAME!r} "
                                  f"metadata before the first message at byte {offset})")
 
+    def read_definition(self, opcode: int, c: Cursor) -> bool:
+        """Take a Schema or Channel record (True), or leave any other record (False)."""
+        if opcode == Opcode.SCHEMA:
+            self.read_schema(c)
+        elif opcode == Opcode.CHANNEL:
+            self.read_channel(c)
+        else:
+            return False
+        return True
+
     def read_schema(self, c: Cursor) -> None:
         sid = c.u16()
         name = c.string()
@@ -308,11 +318,7 @@ class Decoder:
         out = []
         try:
             for op, body in Cursor(data).records():
-                if op == Opcode.SCHEMA:
-                    self.read_schema(body)
-                elif op == Opcode.CHANNEL:
-                    self.read_channel(body)
-                elif op == Opcode.MESSAGE:
+                if not self.read_definition(op, body) and op == Opcode.MESSAGE:
                     out.append(self._message(body, where))
         except ShortRecord:
             raise LogFormatError(f"{where}: corrupt record inside the chunk") from None
