@@ -523,3 +523,46 @@ def test_export_parquet_tables(finished, tmp_path):
     np.testing.assert_array_equal(selc.column("fn").to_numpy(), f2.contacts.fn)
     np.testing.assert_array_equal(selc.column("bonded").to_numpy(), f2.contacts.bonded)
     assert os.path.exists(result["contacts"])
+
+
+# --- one reader protocol ---------------------------------------------------------------------
+
+
+def test_every_reader_is_a_log_reader_and_a_context_manager(finished):
+    from sim.log import LogReader, open_records
+
+    path, want = finished
+    readers = [open_log(path), follow_log(path, wait_timeout=5), read_stream(io.BytesIO(path.read_bytes()))]
+    for reader in readers:
+        assert isinstance(reader, LogReader)
+        with reader as r:
+            assert r is reader
+            assert_records_equal(list(r.records()), want)
+            assert r.finished and r.scenario == json.loads(json.dumps(SCENARIO)) and r.frame_count == 6
+    assert readers[0]._file.closed  # the file reader released its file
+
+
+def test_open_records_gives_a_closable_reader_and_keeps_the_first_record(finished):
+    from sim.log import open_records
+
+    path, want = finished
+    for source, kw in ((path, {}), (path, {"follow": True, "wait_timeout": 5}),
+                       ("-", {"stdin": io.BytesIO(path.read_bytes())})):
+        reader, scenario = open_records(source, **kw)
+        with reader:
+            assert scenario.name == SCENARIO["name"]
+            assert_records_equal(list(reader), want)  # the record peeked for the scenario is still first
+    offline, _ = open_records(path)
+    with offline:
+        pass
+    assert offline._file.closed
+
+
+def test_raw_messages_copy_a_log_byte_for_byte(finished, tmp_path):
+    path, want = finished
+    copy = tmp_path / "copy.mcap"
+    with open_log(path) as log, LogWriter(copy, log.scenario, log.code_version) as writer:
+        for message in log.raw_messages():
+            writer.write_raw(message)
+        writer.finish(log.run_end)
+    assert copy.read_bytes() == path.read_bytes()

@@ -76,3 +76,17 @@ def test_derived_geometry():
     assert s.surface_y(s.pile.crest_x - 0.01) == pytest.approx(s.pile_top_y)
     assert s.surface_y(s.toe_x + 0.001) == pytest.approx(s.box.y_floor)
     assert s.probe_e_xy[0] == pytest.approx(s.pile.crest_x)
+
+
+def test_builtin_scenarios_are_the_files_in_sim_scenarios():
+    from importlib import resources
+
+    from sim.scenario import builtin_scenarios
+
+    files = sorted(p.name[:-5] for p in resources.files("sim").joinpath("scenarios").iterdir()
+                   if p.name.endswith(".toml"))
+    assert builtin_scenarios() == tuple(files) and {"paper", "quick"} <= set(files)
+    for name in files:
+        assert load_scenario(name).name == name
+    with pytest.raises(ScenarioError, match="built-ins: " + ", ".join(files)):
+        load_scenario("no-such-scenario")

@@ -55,7 +55,7 @@ class LogReader(Protocol):
 
     ``scenario`` (``Scenario.to_dict()`` form, SI), ``code_version`` and ``format_version``
     are known at once for a :class:`~sim.log.LogFile` and once the first record is out for a follower
-    or a stream. ``frame_count`` is the frames read so far (a ``LogFile``: all of them).
+    or a stream (None before). ``frame_count`` is the frames read so far (a ``LogFile``: all of them).
     """
 
     name: str
@@ -127,6 +127,10 @@ class SequentialReader(ReaderBase):
         self.name = name
         self.frame_count = 0
         self.finished = False
+        # None until the metadata has been read (before the first record is out)
+        self.scenario: dict[str, Any] | None = None
+        self.code_version: str | None = None
+        self.format_version: str | None = None
         self._splitter, self._decoder = Splitter(name), Decoder(name)
         self._ahead: list[Record] = []  # at most one record, taken by peek()
         self._iter = self._loop()
@@ -151,7 +155,7 @@ class SequentialReader(ReaderBase):
             splitter.feed(data)
             for offset, opcode, body in splitter.records():
                 for msg in decoder.consume(offset, opcode, body):
-                    if not hasattr(self, "scenario"):
+                    if self.scenario is None:
                         self._set_meta(decoder.meta or {})
                     record = decoder.decode(msg)
                     if record is None:

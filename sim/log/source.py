@@ -52,4 +52,4 @@ def open_records(source: str | os.PathLike, follow: bool = False, stdin: IO[byte
     except BaseException:
         reader.close()
         raise
-    return reader, Scenario.from_dict(getattr(reader, "scenario", {}) if first is not None else {})
+    return reader, Scenario.from_dict((reader.scenario or {}) if first is not None else {})
