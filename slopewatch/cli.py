@@ -76,8 +76,8 @@ def main() -> None:
 @click.command()
 @out_option("Folder for the log, the metrics table and the figure.", default=Path("slopewatch-demo"))
 @click.option("--scenario", default="quick", show_default=True, metavar="NAME|FILE",
-              help="Scenario to run (the reduced `quick` pile keeps the demo to about 20 s, 7 s once "
-                   "its pile is cached).")
+              help="Scenario to run (the reduced `quick` pile keeps the demo under half a minute, "
+                   "packing its pile included; the pile is cached for the next run).")
 @click.option("--plate", "position", default="B", show_default=True, metavar="A|B|C|D|X_MM",
               help="Plate position (B is the paper's showcase).")
 @click.option("--seed", type=int, default=None, help="Packing seed (default: the scenario's).")
