@@ -18,10 +18,10 @@ _EXPORTS = {
     "networkx_metrics": "metrics",
     "Alarm": "detectors", "Detector": "detectors", "JumpDetector": "detectors", "DETECTORS": "detectors",
     "make_detector": "detectors", "DEFAULT_DETECTOR": "detectors",
-    "Monitor": "online", "MonitorError": "online", "MetricsEvent": "online", "AlarmEvent": "online",
-    "LagEvent": "online", "Summary": "online", "LagMeter": "online", "run": "online",
-    "TextSink": "online", "JsonLinesSink": "online",
-    "ParquetSink": "online", "McapSink": "online", "metrics_table": "online",
+    "Monitor": "online", "MonitorError": "online", "LagMeter": "online", "run": "online",
+    "MetricsEvent": "events", "AlarmEvent": "events", "LagEvent": "events", "Summary": "events",
+    "TextSink": "sinks", "JsonLinesSink": "sinks", "ParquetSink": "sinks", "McapSink": "sinks",
+    "metrics_table": "sinks",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -45,7 +45,8 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
     from sim.log import LogFormatError, open_records
 
     from .network import make_edge_rule
-    from .online import JsonLinesSink, LagMeter, McapSink, Monitor, MonitorError, ParquetSink, TextSink, run
+    from .online import LagMeter, Monitor, MonitorError, run
+    from .sinks import JsonLinesSink, McapSink, ParquetSink, TextSink
     from .regions import RegionError, default_regions, load_regions
 
     if log == "-" and follow:

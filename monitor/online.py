@@ -1,5 +1,7 @@
 """The online loop: log records in, per-region metrics and alarm events out.
 
+The events are :mod:`monitor.events`, the sinks that write them :mod:`monitor.sinks`.
+
 :class:`Monitor` is the whole computation and is deterministic: the same records give the same
 events to the last digit, whether they come from a file being written (live), a finished log,
 a pipe, or replay. :func:`run` drives a monitor over any iterable of records and hands every
@@ -26,13 +28,11 @@ Examples
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import asdict, dataclass, field
-from typing import Any, Protocol, TextIO
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import igraph as ig
 import numpy as np
@@ -40,106 +40,18 @@ import numpy as np
 from sim.frame import BondBreak, BondCount, Frame, ProbeSample, RunEnd
 from sim.scenario import Scenario
 
-from .detectors import DEFAULT_DETECTOR, DETECTORS, Alarm, Detector
+from .detectors import DEFAULT_DETECTOR, DETECTORS, Detector
+from .events import AlarmEvent, Event, LagEvent, MetricsEvent, Summary
 from .metrics import METRIC_NAMES, NetworkMetrics, graph_metrics
 from .network import DEFAULT_EDGE_RULE, EdgeRule, make_edge_rule
 from .regions import Membership, RegionLayout, default_regions
 
+if TYPE_CHECKING:
+    from .sinks import Sink
+
 
 class MonitorError(ValueError):
     """The record stream or a monitor setting is invalid (one line saying which)."""
-
-
-# --- events --------------------------------------------------------------------------------
-
-
-def _finite_or_none(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
-
-
-@dataclass(frozen=True)
-class MetricsEvent:
-    """Metrics of one region at one frame (``recomputed`` is False when the network was unchanged)."""
-
-    t: float
-    frame: int
-    region: str
-    metrics: NetworkMetrics
-    recomputed: bool
-    type: str = field(default="metrics", init=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"type": self.type, "t": self.t, "frame": self.frame, "region": self.region,
-                **self.metrics.to_dict(), "recomputed": self.recomputed}
-
-
-@dataclass(frozen=True)
-class AlarmEvent:
-    """A detector fired on ``metric`` of ``region``."""
-
-    region: str
-    metric: str
-    alarm: Alarm
-    type: str = field(default="alarm", init=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        a = self.alarm
-        return {"type": self.type, "onset_time_s": a.onset_time, "detected_time_s": a.detected_time,
-                "delay_s": a.delay, "region": self.region, "metric": self.metric,
-                "before": a.before, "after": a.after, "direction": a.direction,
-                "onset_frame": a.onset_index, "detected_frame": a.detected_index}
-
-
-@dataclass(frozen=True)
-class LagEvent:
-    """The monitor is behind the simulator by ``frames`` frames and ``seconds`` of wall time."""
-
-    t: float
-    frame: int
-    frames: int
-    seconds: float
-    type: str = field(default="lag", init=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"type": self.type, "t": self.t, "frame": self.frame, "frames": self.frames,
-                "seconds": self.seconds}
-
-
-@dataclass(frozen=True)
-class Summary:
-    """End of a monitored run.
-
-    ``alarm_time_s`` is the onset of the first alarm on the alarm region's watched metric
-    (the paper compares the start of the jump with the E velocity peak), ``e_peak_time_s``
-    the time of the E probe's most negative ``vy``; ``alarm_minus_peak_s`` their difference.
-    """
-
-    frames: int
-    alarm_time_s: float | None
-    alarm_detected_time_s: float | None
-    alarm_region: str
-    alarm_metric: str
-    alarm_before: float | None
-    alarm_after: float | None
-    e_peak_time_s: float | None
-    e_peak_vy_m_s: float | None
-    alarm_minus_peak_s: float | None
-    bonds_broken: int
-    t_end_s: float | None
-    status: str
-    edge_rule: str
-    alarms: tuple[dict[str, Any], ...] = ()
-    type: str = field(default="summary", init=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["alarms"] = list(self.alarms)
-        return {"type": d.pop("type"), **d}
-
-
-Event = MetricsEvent | AlarmEvent | LagEvent | Summary
 
 
 # --- the monitor ---------------------------------------------------------------------------
@@ -308,158 +220,6 @@ class Monitor:
             alarms=tuple(a.to_dict() for a in self._alarms))
 
 
-# --- sinks ---------------------------------------------------------------------------------
-
-
-class Sink(Protocol):
-    def write(self, event: Event) -> None: ...
-    def close(self) -> None: ...
-
-
-def _fmt(v: float, spec: str = ".4g") -> str:
-    return "nan" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
-
-
-def alarm_line(event: AlarmEvent) -> str:
-    """The human alarm line: time, region, metric before and after, delay."""
-    a = event.alarm
-    return (f"ALARM t={a.detected_time:.4f} s  region {event.region}  {event.metric} "
-            f"{_fmt(a.before)} -> {_fmt(a.after)} ({a.direction})  onset {a.onset_time:.4f} s  "
-            f"delay {a.delay * 1e3:.1f} ms")
-
-
-def summary_lines(s: Summary) -> list[str]:
-    def t(v):
-        return "none" if v is None else f"{v:.4f} s"
-    lines = [f"summary: {s.frames} frames, status {s.status}, edge rule {s.edge_rule}",
-             f"  alarm ({s.alarm_region} {s.alarm_metric}) onset {t(s.alarm_time_s)}, "
-             f"detected {t(s.alarm_detected_time_s)}",
-             f"  E velocity peak {t(s.e_peak_time_s)}"
-             + ("" if s.e_peak_vy_m_s is None else f" (vy = {s.e_peak_vy_m_s * 1e3:.2f} mm/s)"),
-             f"  alarm - peak {t(s.alarm_minus_peak_s)}, bonds broken {s.bonds_broken}"]
-    return lines
-
-
-class TextSink:
-    """Human lines: the watched region's metrics every ``every`` frames, alarms, lag, summary."""
-
-    def __init__(self, stream: TextIO | None = None, region: str | None = "II", every: int = 1):
-        if every < 1:
-            raise ValueError(f"every must be >= 1, got {every!r}")
-        self.stream = stream if stream is not None else sys.stdout
-        self.region, self.every = region, every
-
-    def _print(self, line: str) -> None:
-        print(line, file=self.stream, flush=True)
-
-    def write(self, event: Event) -> None:
-        if isinstance(event, MetricsEvent):
-            if (self.region is None or event.region == self.region) and event.frame % self.every == 0:
-                m = event.metrics
-                self._print(f"t={event.t:.4f} s  {event.region:>4}  <k>={_fmt(m.avg_degree)}  "
-                            f"C={_fmt(m.clustering)}  L={_fmt(m.avg_shortest_path)}  "
-                            f"comps={m.components}  E={_fmt(m.efficiency)}")
-        elif isinstance(event, AlarmEvent):
-            self._print(alarm_line(event))
-        elif isinstance(event, LagEvent):
-            self._print(f"lag: monitor {event.frames} frames / {event.seconds:.3f} s behind "
-                        f"the simulator at t={event.t:.4f} s")
-        elif isinstance(event, Summary):
-            for line in summary_lines(event):
-                self._print(line)
-
-    def close(self) -> None:
-        self.stream.flush()
-
-
-class JsonLinesSink:
-    """One JSON object per event (``type`` = metrics, alarm, lag, summary); NaN -> null."""
-
-    def __init__(self, stream: TextIO | None = None):
-        self.stream = stream if stream is not None else sys.stdout
-
-    def write(self, event: Event) -> None:
-        d = {k: _finite_or_none(v) for k, v in event.to_dict().items()}
-        self.stream.write(json.dumps(d, allow_nan=False) + "\n")
-        self.stream.flush()
-
-    def close(self) -> None:
-        self.stream.flush()
-
-
-class ParquetSink:
-    """All metrics events as one Parquet table (one row per region per frame); the alarms and
-    the summary go into the table's metadata as JSON."""
-
-    def __init__(self, path):
-        self.path = path
-        self.rows: list[dict[str, Any]] = []
-        self.meta: dict[str, Any] = {"alarms": []}
-
-    def write(self, event: Event) -> None:
-        if isinstance(event, MetricsEvent):
-            d = event.to_dict()
-            d.pop("type")
-            self.rows.append(d)
-        elif isinstance(event, AlarmEvent):
-            self.meta["alarms"].append({k: _finite_or_none(v) for k, v in event.to_dict().items()})
-        elif isinstance(event, Summary):
-            self.meta["summary"] = {k: _finite_or_none(v) for k, v in event.to_dict().items()}
-
-    def close(self) -> None:
-        import pyarrow.parquet as pq
-
-        table = metrics_table(self.rows)
-        table = table.replace_schema_metadata({"slopewatch.monitor": json.dumps(self.meta)})
-        pq.write_table(table, self.path)
-
-
-def metrics_table(rows: list[dict[str, Any]]):
-    """A pyarrow table of metrics rows (columns fixed even when there are no rows)."""
-    import pyarrow as pa
-
-    ints = {"frame", "nodes", "edges", "components"}
-    cols = ["t", "frame", "region", *NetworkMetrics.__dataclass_fields__, "recomputed"]
-    types = {c: pa.int64() if c in ints else pa.float64() for c in cols}
-    types["region"], types["recomputed"] = pa.string(), pa.bool_()
-    return pa.table({c: pa.array([r[c] for r in rows], type=types[c]) for c in cols})
-
-
-_METRICS_SCHEMA = {"type": "object", "properties": {
-    "t": {"type": "number"}, "frame": {"type": "integer"}, "region": {"type": "string"},
-    **{k: {"type": ["number", "null"]} for k in NetworkMetrics.__dataclass_fields__}}}
-_ALARM_SCHEMA = {"type": "object", "properties": {
-    k: {"type": ["number", "string", "null"]} for k in
-    ("onset_time_s", "detected_time_s", "delay_s", "region", "metric", "before", "after", "direction")}}
-_SUMMARY_SCHEMA = {"type": "object"}
-
-
-class McapSink:
-    """Metrics per region on ``/monitor/metrics/<region>``, alarms on ``/monitor/alarm`` and the
-    summary on ``/monitor/summary``, as JSON MCAP channels (message time = simulated time)."""
-
-    def __init__(self, path):
-        from sim.log import McapJsonWriter
-
-        self.writer = McapJsonWriter(path)
-        self._t = 0.0
-
-    def write(self, event: Event) -> None:
-        d = {k: _finite_or_none(v) for k, v in event.to_dict().items()}
-        if isinstance(event, MetricsEvent):
-            self._t = event.t
-            self.writer.write(f"/monitor/metrics/{event.region}", event.t, d, _METRICS_SCHEMA)
-        elif isinstance(event, AlarmEvent):
-            self.writer.write("/monitor/alarm", event.alarm.detected_time, d, _ALARM_SCHEMA)
-        elif isinstance(event, Summary):
-            self.writer.write("/monitor/summary", self._t, d, _SUMMARY_SCHEMA)
-
-    def close(self) -> None:
-        close = getattr(self.writer, "close", None) or getattr(self.writer, "finish", None)
-        if close is not None:
-            close()
-
-
 # --- the loop ------------------------------------------------------------------------------
 
 
@@ -525,7 +285,7 @@ class LagMeter:
         return None
 
 
-def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
+def run(records: Iterable, monitor: Monitor, sinks: Iterable["Sink"] = (),
         lag: LagMeter | None = None) -> Summary:
     """Feed every record to the monitor, every event to every sink; return the summary.
 
@@ -562,4 +322,3 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
     finally:
         for sink in sinks:
             sink.close()
-

@@ -35,7 +35,8 @@ def format_seconds(v: float | None) -> str:
 def replay(log: Path, out: Path | None, as_json: bool, speed: float | None, edge_rule: str | None,
            detector: str | None, metrics_out: str | None) -> None:
     """Replay a finished or crashed LOG through the monitor (same code as live)."""
-    from monitor.online import Monitor, MonitorError, ParquetSink, summary_lines
+    from monitor.online import Monitor, MonitorError
+    from monitor.sinks import ParquetSink, summary_lines
     from sim.log import LogFormatError
 
     from .session import replay_log

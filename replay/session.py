@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
-from monitor.online import Monitor, MetricsEvent, Summary, metrics_table, run
+from monitor.events import MetricsEvent, Summary
+from monitor.online import Monitor, run
+from monitor.sinks import metrics_table
 from sim.frame import BondBreak, Frame, PlateSample, ProbeSample
 from sim.log import open_log
 from sim.scenario import Scenario

@@ -15,7 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from monitor.online import Monitor, ParquetSink, Summary, TextSink, run
+from monitor.events import Summary
+from monitor.online import Monitor, run
+from monitor.sinks import ParquetSink, TextSink
 from sim.log import open_records
 
 

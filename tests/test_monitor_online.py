@@ -12,8 +12,9 @@ import pytest
 from monitor.detectors import JumpDetector
 from monitor.metrics import networkx_metrics
 from monitor.network import make_edge_rule
-from monitor.online import (AlarmEvent, JsonLinesSink, LagMeter, McapSink, MetricsEvent, Monitor,
-                            MonitorError, ParquetSink, TextSink, run)
+from monitor.events import AlarmEvent, MetricsEvent
+from monitor.online import LagMeter, Monitor, MonitorError, run
+from monitor.sinks import JsonLinesSink, McapSink, ParquetSink, TextSink
 from monitor.synthetic import crack_run, hex_pile_frame, write_crack_log
 from sim.frame import Frame, ProbeSample, RunEnd
 from sim.scenario import load_scenario

@@ -2,7 +2,8 @@ import json
 
 import pytest
 
-from monitor.online import JsonLinesSink, Monitor, run
+from monitor.online import Monitor, run
+from monitor.sinks import JsonLinesSink
 from monitor.synthetic import crack_run
 from replay.session import replay_log
 from sim.frame import Frame, RunEnd
