@@ -46,7 +46,8 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
     from sim.outputs import refuse_overwriting_inputs
 
     from .network import make_edge_rule
-    from .online import JsonLinesSink, LagMeter, McapSink, Monitor, MonitorError, ParquetSink, TextSink, run
+    from .online import LagMeter, Monitor, MonitorError, run
+    from .sinks import JsonLinesSink, McapSink, ParquetSink, TextSink
     from .regions import RegionError, default_regions, load_regions
 
     if log == "-" and follow:
