@@ -532,3 +532,9 @@ def test_a_sweep_of_too_many_runs_is_refused(runner, tmp_path):
     one_line_error(runner.invoke(main, ["sweep", str(spec), "--out", str(tmp_path / "o")]),
                    "40000 combinations, more than 10000")
     assert not (tmp_path / "o").exists()
+
+
+def test_a_permutation_of_particle_ids_is_a_valid_frame():
+    f = make_records(1)[0]
+    p = {k: np.array(getattr(f.particles, k))[::-1] for k in f.particles.__dataclass_fields__}
+    assert dataclasses.replace(f, particles=Particles.from_arrays(**p)).check() is not None
