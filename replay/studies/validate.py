@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from sim.outputs import atomic_output
 from sim.scenario import Scenario, load_scenario, plate_override
 
 from ..session import ReplayResult, replay_log
@@ -269,9 +270,11 @@ def write_report(v: Validation, folder: str | Path) -> list[Path]:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     md = folder / "validation.md"
-    md.write_text(table_markdown(v))
+    with atomic_output(md) as tmp:  # a failed write leaves no half table
+        tmp.write_text(table_markdown(v))
     cols = sorted({k for r in v.rows for k in r})
-    pq.write_table(pa.table({c: [r.get(c) for r in v.rows] for c in cols}), folder / "validation.parquet")
+    with atomic_output(folder / "validation.parquet") as tmp:
+        pq.write_table(pa.table({c: [r.get(c) for r in v.rows] for c in cols}), tmp)
     files = [md, folder / "validation.parquet"]
     seeds = sorted({r["seed"] for r in v.rows})
     for seed in seeds:
