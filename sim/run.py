@@ -15,8 +15,10 @@ and a :class:`~sim.frame.BondCount`. Frame 0 is the pile at rest at ``t = 0`` (t
 log ends with a :class:`~sim.frame.RunEnd`: ``"finished"``, or ``"error"`` with the reason when
 the integration blew up (then :class:`~sim.engine.BlowUpError` is re-raised) or was interrupted.
 
-Probe E follows the soil: its grains are those within ``probe_e.radius`` of point E *at
-t = 0*, and every frame publishes their mean velocity. The paper monitors "the slope-top point
+Probe E follows the soil by default (``probe_e.mode = "followed"``): its grains are those
+within ``probe_e.radius`` of point E *at t = 0*, and every frame publishes their mean velocity;
+``mode = "bin"`` publishes the mean over the grains inside that circle in each frame instead
+(:func:`probe_sample`). The paper monitors "the slope-top point
 E" as a point of the slope (like a surface marker in a model test): a fixed spatial window
 would empty, or fill with other grains, once the crest slides, while the same grains' velocity
 shows the slide starting and returning to zero when the slid mass comes to rest.
@@ -137,6 +139,22 @@ def probe_members(scenario: Scenario, x: np.ndarray, y: np.ndarray) -> np.ndarra
     return members
 
 
+def probe_sample(scenario: Scenario, members: np.ndarray, particles, t: float) -> ProbeSample:
+    """Probe E's mean velocity at time ``t`` by ``scenario.probe_e.mode`` (m/s).
+
+    ``"followed"``: the mean over ``members`` (the grains near E at t = 0); ``"bin"``: the mean
+    over the grains whose centres are within ``probe_e.radius`` of E now (0 and ``n = 0`` when
+    the bin is empty).
+    """
+    if scenario.probe_e.mode == "bin":
+        ex, ey = scenario.probe_e_xy
+        members = np.flatnonzero(np.hypot(particles.x - ex, particles.y - ey) <= scenario.probe_e.radius)
+        if members.size == 0:
+            return ProbeSample(t=t, vx=0.0, vy=0.0, n=0)
+    return ProbeSample(t=t, vx=float(particles.vx[members].mean()),
+                       vy=float(particles.vy[members].mean()), n=int(members.size))
+
+
 def aligned_dt(dt: float, frame_interval: float) -> tuple[float, int]:
     """The largest step <= ``dt`` that divides ``frame_interval``, and the steps per frame.
 
@@ -214,8 +232,7 @@ def run_scenario(scenario: Scenario, out: str | Path | IO[bytes], *, pile=None,
                 writer.write_bond_break(brk)
             particles = engine.particles()
             writer.write_frame(Frame(index=index, t=t, particles=particles, contacts=engine.contacts()))
-            probe = ProbeSample(t=t, vx=float(particles.vx[members].mean()),
-                                vy=float(particles.vy[members].mean()), n=int(members.size))
+            probe = probe_sample(scenario, members, particles, t)
             writer.write_probe(probe)
             px, py = engine.plate_position()
             fx, fy = engine.plate_force()

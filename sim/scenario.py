@@ -38,6 +38,10 @@ BUILTIN_SCENARIOS = ("paper", "quick")
 PAPER_PLATE_POSITIONS_MM = {"A": -52.5, "B": -62.5, "C": -72.5, "D": -82.5}
 
 
+#: how probe E picks its grains (see :class:`ProbeE`)
+PROBE_E_MODES = ("followed", "bin")
+
+
 class ScenarioError(ValueError):
     """A scenario file or value is invalid; the message names the file and the key."""
 
@@ -147,12 +151,21 @@ class Plate:
 
 @dataclass(frozen=True)
 class ProbeE:
-    """Monitoring point E at the crest: the mean velocity of grains within ``radius`` of it."""
+    """Monitoring point E at the crest: the mean velocity of grains within ``radius`` of it.
+
+    ``mode`` says which grains: ``"followed"`` -- those within ``radius`` of E at t = 0,
+    followed through the run (a surface marker in a model test); ``"bin"`` -- those whose
+    centres are within ``radius`` of E in each frame (a fixed measuring bin, as EDEM Analyst's
+    bins and EDEMpy's binned properties average the particles inside a bin at each saved
+    step; an empty bin reads 0). Replay computes both from the frames; ``mode`` decides which
+    one the simulator publishes on ``/probe_e``.
+    """
 
     #: position of E, m; None = at the crest on the pile surface
     x: float | None = None
     y: float | None = None
     radius: float = 0.006
+    mode: str = "followed"
 
 
 @dataclass(frozen=True)
@@ -326,6 +339,7 @@ class Scenario:
             ("plate.load_duration", self.plate.load_duration >= 0, "must be >= 0"),
             ("plate.start_gap", self.plate.start_gap >= 0, "must be >= 0"),
             ("probe_e.radius", self.probe_e.radius > 0, "must be > 0"),
+            ("probe_e.mode", self.probe_e.mode in PROBE_E_MODES, f"must be one of {', '.join(PROBE_E_MODES)}"),
             ("packing.settle_time", self.packing.settle_time >= 0, "must be >= 0"),
             ("packing.rest_time", self.packing.rest_time >= 0, "must be >= 0"),
             ("packing.rest_speed", self.packing.rest_speed > 0, "must be > 0"),
@@ -433,7 +447,8 @@ def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenar
         table = data.get(sec, {})
         if not isinstance(table, dict):
             raise ScenarioError(f"{source}: [{sec}] must be a table")
-        allowed = set(keymap) | ({"position", "x_mm", "positions_mm"} if sec == "plate" else set())
+        allowed = set(keymap) | ({"position", "x_mm", "positions_mm"} if sec == "plate" else set()) \
+            | ({"mode"} if sec == "probe_e" else set())
         bad = set(table) - allowed
         if bad:
             raise ScenarioError(f"{source}: unknown key(s) in [{sec}]: {', '.join(sorted(bad))}")
@@ -442,6 +457,8 @@ def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenar
             if key in table:
                 kwargs[name] = _number(table[key], f"{source}: {sec}.{key}") * factor
         section = replace(getattr(defaults, sec), **kwargs)
+        if sec == "probe_e" and "mode" in table:
+            section = replace(section, mode=str(table["mode"]))
         if sec == "plate":
             if "positions_mm" in table:
                 pos = table["positions_mm"]
