@@ -19,6 +19,7 @@ from sim.frame import BondBreak, Frame, PlateSample, ProbeSample
 from sim.log import open_log
 from sim.scenario import Scenario
 
+from .probe_e import MODES as PROBE_MODES, ProbeSeries, ProbeTracker, summary_fields
 from .response import CrackSurface, SlipSurface, break_burst_time, crack_surface, slip_surface
 
 
@@ -42,6 +43,8 @@ class ReplayResult:
     snapshots: dict[float, Frame] = field(default_factory=dict)
     slip: CrackSurface | None = None
     displacement_slip: SlipSurface | None = None
+    #: probe E recomputed from the frames in both readings (:mod:`replay.probe_e`)
+    probe_series: dict[str, ProbeSeries] = field(default_factory=dict)
 
     @property
     def lead_time_s(self) -> float | None:
@@ -82,6 +85,10 @@ class ReplayResult:
             "plate_position": self.scenario.plate.position,
             "seed": self.scenario.seed,
             "strength_reduction": self.scenario.strength_reduction,
+            "probe_e_mode": self.scenario.probe_e.mode,
+            **{k: v for m in PROBE_MODES if m in self.probe_series
+               for k, v in summary_fields(self.probe_series[m], s.alarm_time_s,
+                                          self.scenario.plate.load_duration).items()},
         }
 
 
@@ -145,10 +152,12 @@ def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Seque
         scenario = Scenario.from_dict(log.scenario)
         mon = monitor if monitor is not None else Monitor(scenario)
         collector = _MetricsCollector()
+        tracker = ProbeTracker(scenario.probe_e_xy, scenario.probe_e.radius)
 
         def tap(records: Iterable) -> Iterator:
             for r in records:
                 if isinstance(r, Frame):
+                    tracker.update(r)
                     frames.setdefault("first", r)
                     frames["last"] = r
                     while pending and r.t >= pending[0] - 1e-12:
@@ -171,4 +180,5 @@ def replay_log(path: str | Path, *, monitor: Monitor | None = None, sinks: Seque
                              min_crest_drop=scenario.pile.particle_diameter)
     return ReplayResult(path=path, scenario=scenario, summary=summary, metrics=metrics_table(collector.rows),
                         probe=probe, plate=plate, breaks=breaks, first_frame=first, last_frame=last,
-                        snapshots=snapshots, slip=slip, displacement_slip=moved)
+                        snapshots=snapshots, slip=slip, displacement_slip=moved,
+                        probe_series={m: tracker.series(m) for m in PROBE_MODES})

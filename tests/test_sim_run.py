@@ -116,3 +116,21 @@ def test_blow_up_ends_the_log_with_an_error(quick_pile, tmp_path):
     records = read_records(out)
     assert isinstance(records[0], Frame) and isinstance(records[-1], RunEnd)
     assert records[-1].status == "error" and "blew up" in records[-1].message
+
+
+def test_probe_channel_follows_the_scenario_mode(quick_pile, tmp_path):
+    """/probe_e carries the followed grains or the fixed bin as the scenario says, and replay's
+    recomputation from the frames gives the same numbers for both readings."""
+    from dataclasses import replace
+
+    from replay.session import replay_log
+
+    base = short_quick(duration=0.03, frame_interval=0.005)
+    for mode in ("followed", "bin"):
+        s = replace(base, probe_e=replace(base.probe_e, mode=mode))
+        out = tmp_path / f"{mode}.mcap"
+        run_scenario(s, out, pile=quick_pile)
+        probe = [r for r in read_records(out) if isinstance(r, ProbeSample)]
+        series = replay_log(out).probe_series[mode]
+        assert np.allclose([p.vy for p in probe], series.vy, rtol=0, atol=1e-15)
+        assert [p.n for p in probe] == list(series.n)
