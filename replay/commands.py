@@ -186,8 +186,9 @@ _scheduler_option = click.option("--scheduler", default=None, metavar="ADDRESS",
 @click.option("--tolerance", type=float, default=0.005, show_default=True, help="Bisection stops at this k bracket.")
 @click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Simulated seconds per run (default: the scenario's); longer lets debris settle.")
-@click.option("--velocity-threshold", type=float, default=1.0, show_default=True,
-              help="Failed when the E probe's mean speed at the end of the run exceeds this, mm/s.")
+@click.option("--velocity-threshold", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+              help="E counts as at rest below this speed, mm/s; a run failed when E's followed grains "
+                   "are not at rest over the last 20 ms of the run.")
 @_workers_option
 @_scheduler_option
 @click.option("--runs-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
@@ -226,7 +227,8 @@ def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_thresho
     if as_json:
         click.echo(json.dumps(j))
         return
-    click.echo(f"F_s {j['fs_bound']}  (failure: E speed > {velocity_threshold:g} mm/s at the end of the run)")
+    click.echo(f"F_s {j['fs_bound']}  (failed: E's followed grains not below {velocity_threshold:g} mm/s "
+               f"throughout the last {j['rest_window_s'] * 1e3:g} ms of the run)")
     for p, d in j["positions"].items():
         click.echo(f"  {p}: F_s {d['fs']}, first failed k {d['first_failed_k']}, E settles at "
                    f"{_fmt_s(d['e_settle_time_s'])}, alarm onset {_fmt_s(d['alarm_time_s'])} ({d['runs']} runs)")

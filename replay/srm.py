@@ -2,10 +2,14 @@
 
 The tangential bond strength and tan(friction angle) are divided by k (the normal bond
 strength is kept); the slope's safety factor is the critical k: the largest k at which it is
-still stable. The paper's failure criterion: at the end of the loading period the velocity of
-the slope-top point E has not returned to (near) zero. Here "near zero" is a parameter
-(``velocity_threshold``, m/s), and two alternatives are reported beside it for every run: the
-bond-break rate and the grains' kinetic energy over the end of the run.
+still stable. The paper's failure criterion: "the velocity time histories [of E] ... do not
+return to zero at the end of the loading period, but remain a fixed state". Here: the slope
+failed at k when probe E (its followed grains: a fixed bin empties once the crest has slid
+away, and would then read "at rest" while the slope still moves) is not at rest over the last
+``window`` of the run, "at rest" meaning a speed below ``velocity_threshold``; both default
+to :data:`replay.probe_e.REST_SPEED` and :data:`replay.probe_e.REST_WINDOW`, the one
+definition of rest that replay uses. Two alternatives are reported beside it for every run:
+the bond-break rate and the grains' kinetic energy over the end of the run.
 
 The search is a bisection per position on [k_min, k_max]; the positions' runs of one round go
 to the executor together, so they run in parallel.
@@ -22,6 +26,7 @@ import numpy as np
 from sim.frame import Frame
 from sim.scenario import Scenario, load_scenario
 
+from .probe_e import REST_SPEED, REST_WINDOW
 from .runs import RunOutcome, ensure_runs
 from .session import ReplayResult, replay_log
 
@@ -115,21 +120,6 @@ def failure_measures(result: ReplayResult, window: float) -> dict[str, float]:
             "kinetic_energy_j": ke}
 
 
-def e_settle_time(result: ReplayResult, threshold: float) -> float | None:
-    """When the E probe's speed falls below ``threshold`` (m/s) after its peak and stays there."""
-    peak = result.summary.e_peak_time_s
-    if peak is None:
-        return None
-    after = [(s.t, math.hypot(s.vx, s.vy)) for s in result.probe if s.t >= peak]
-    settle = None
-    for t, v in after:
-        if v < threshold:
-            settle = t if settle is None else settle
-        else:
-            settle = None
-    return settle
-
-
 @dataclass
 class SrmResult:
     """Per-position bisections, every run's row, and the overall factor."""
@@ -137,6 +127,7 @@ class SrmResult:
     positions: dict[str, Bisection]
     rows: list[dict[str, Any]]
     velocity_threshold: float
+    window: float = REST_WINDOW
 
     @property
     def fs(self) -> float | None:
@@ -166,6 +157,7 @@ class SrmResult:
                         "settle_minus_alarm_s": _diff(crit.get("e_settle_time_s"), crit.get("alarm_time_s")),
                         "runs": len([r for r in self.rows if r["position"] == pos])}
         return {"fs": self.fs, "fs_bound": self.fs_bound, "velocity_threshold_m_s": self.velocity_threshold,
+                "rest_window_s": self.window,
                 "positions": per,
                 "runs": self.rows}
 
@@ -176,15 +168,15 @@ def _diff(a, b):
 
 def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", "B", "C"),
         k_min: float = 1.0, k_max: float = 1.5, tolerance: float = 0.005,
-        velocity_threshold: float = 1e-3, window: float | None = None, duration: float | None = None,
+        velocity_threshold: float = REST_SPEED, window: float = REST_WINDOW, duration: float | None = None,
         workers: int | None = 1, scheduler: str | None = None, runs_dir=None, cache_dir=None,
         on_run: Callable[[RunOutcome], None] | None = None) -> SrmResult:
     """Find the critical strength-reduction factor for each position by bisection.
 
     Parameters
     ----------
-    velocity_threshold : m/s; a run failed when the E probe's mean speed over the last
-        ``window`` seconds (default 5% of the run) is above this
+    velocity_threshold, window : m/s, s; a run failed when E's followed grains are not at rest
+        (mean speed below ``velocity_threshold`` in every frame) over the last ``window`` s
     duration : s; simulated time of each run (default the scenario's). Longer runs give
         debris of a slid crest time to come to rest after the plate stops, so that what is
         still moving at the end is the slope, not rolling grains (docs/validation.md)
@@ -198,7 +190,8 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
     base = base.with_overrides(duration=duration)
     if not velocity_threshold > 0:
         raise ValueError(f"velocity_threshold must be > 0 m/s, got {velocity_threshold!r}")
-    window = window if window is not None else 0.05 * base.run.duration
+    if not window > 0:
+        raise ValueError(f"window must be > 0 s, got {window!r}")
     searches = {p: Bisection(k_min, k_max, tolerance) for p in positions}
     load_or_build_pile(base, cache_dir)  # packed once (k = 1), before workers need it
     rows: list[dict[str, Any]] = []
@@ -214,14 +207,16 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
                     raise RuntimeError(f"srm run at {p}, k = {k:g} failed: {o.error}")
                 result = replay_log(o.log)
                 m = failure_measures(result, window)
-                failed = m["final_e_speed_m_s"] > velocity_threshold
+                e = result.probe_series["followed"]
+                t_end = float(e.t[-1]) if e.t.size else 0.0
+                failed = e.at_rest_from(t_end - window, speed=velocity_threshold, window=window) is None
                 searches[p].record(k, failed)
                 rows.append({"position": p, "k": k, "failed": failed, **m,
-                             "e_settle_time_s": e_settle_time(result, velocity_threshold),
+                             "e_settle_time_s": e.return_to_rest(speed=velocity_threshold, window=window),
                              "alarm_time_s": result.summary.alarm_time_s,
                              "e_peak_time_s": result.summary.e_peak_time_s,
                              "bonds_broken": result.summary.bonds_broken, "log": str(o.log)})
-    return SrmResult(positions=searches, rows=rows, velocity_threshold=velocity_threshold)
+    return SrmResult(positions=searches, rows=rows, velocity_threshold=velocity_threshold, window=window)
 
 
 def srm_figure(result: SrmResult, folder, runs: Sequence[dict[str, Any]] | None = None):

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from replay.srm import Bisection, e_settle_time
+from replay.srm import Bisection
 
 
 @pytest.mark.parametrize("critical", [1.0123, 1.12, 1.333, 1.4999])
@@ -33,18 +33,6 @@ def test_bisection_stops_when_not_bracketed():
 def test_bisection_rejects_bad_parameters(args):
     with pytest.raises(ValueError):
         Bisection(*args)
-
-
-def test_e_settle_time_is_when_speed_stays_below_threshold():
-    from types import SimpleNamespace
-
-    from sim.frame import ProbeSample
-
-    speeds = [0.0, 0.002, 0.01, 0.004, 0.0005, 0.002, 0.0004, 0.0002, 0.0001]
-    probe = [ProbeSample(t=0.1 * k, vx=0.0, vy=-v, n=1) for k, v in enumerate(speeds)]
-    result = SimpleNamespace(probe=probe, summary=SimpleNamespace(e_peak_time_s=0.2))
-    assert e_settle_time(result, 1e-3) == pytest.approx(0.6)
-    assert e_settle_time(result, 1e-5) is None
 
 
 def test_overall_fs_is_the_smallest_and_says_when_unbracketed():
