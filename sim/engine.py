@@ -86,7 +86,7 @@ PARALLEL_MIN_PARTICLES = 400
 #: blow-up check interval, steps (plus after every advance and every rebuild)
 CHECK_EVERY = 256
 _MODES = {BROKEN_TENSION: "tension", BROKEN_SHEAR: "shear"}
-_STATE_VERSION = 1
+_STATE_VERSION = 2  # 2: bond_state gained the damage column (version 1 is read with damage 0)
 
 
 def rayleigh_time_step(radius: float, density: float, shear_modulus: float, poisson: float) -> float:
@@ -225,6 +225,7 @@ class Engine:
         prm[P.BOND_SIGMA] = s.effective_normal_strength
         prm[P.BOND_TAU] = s.effective_shear_strength
         prm[P.BOND_ZETA] = bond.damping
+        prm[P.BOND_SOFTENING] = bond.softening
         prm[P.REBUILD_DISP2] = (0.5 * self._skin) ** 2
         r_min = float(self._radius.min()) if self._radius.size else 1e-3
         prm[P.V_LIMIT2] = (0.1 * r_min / self.dt) ** 2
@@ -337,7 +338,7 @@ class Engine:
         _, pi, pj = nb.build_pairs(self._pos, self._radius, float(gap))
         ij = np.stack([pi, pj], axis=1)
         nb_ = ij.shape[0]
-        self._set_bonds(ij, np.zeros(nb_, np.int8), np.zeros((nb_, 3)), np.zeros((nb_, 2)),
+        self._set_bonds(ij, np.zeros(nb_, np.int8), np.zeros((nb_, 4)), np.zeros((nb_, 2)),
                         np.zeros((nb_, 3)))
         self._reported = np.zeros(nb_, np.bool_)
         return nb_
@@ -503,8 +504,9 @@ class Engine:
         missing = [k for k in cls._STATE_KEYS if k not in state]
         if missing:
             raise ValueError(f"engine state: missing array(s) {', '.join(missing)}")
-        if int(np.asarray(state["version"]).ravel()[0]) != _STATE_VERSION:
-            raise ValueError(f"engine state: version {state['version']} is not {_STATE_VERSION}")
+        version = int(np.asarray(state["version"]).ravel()[0])
+        if version not in (1, _STATE_VERSION):
+            raise ValueError(f"engine state: version {version} is not 1 or {_STATE_VERSION}")
         # copies: an engine must never share arrays with the dict it was restored from, or two
         # runs from one cached pile would step each other's state
         g = {k: np.array(state[k], copy=True) for k in cls._STATE_KEYS}
@@ -526,7 +528,10 @@ class Engine:
         e._plate_f = np.array(g["plate_f"], np.float64)
         e._plate = np.array(g["plate"], np.float64)
         e._plate_to_params()
-        e._set_bonds(g["bond_ij"], g["bond_status"], g["bond_state"], g["bond_rep"], g["bond_break"])
+        bond_state = g["bond_state"].reshape(-1, 3 if version == 1 else 4)
+        if version == 1:  # no damage column yet: brittle bonds, intact ones undamaged
+            bond_state = np.column_stack([bond_state, (g["bond_status"] != 0).astype(np.float64)])
+        e._set_bonds(g["bond_ij"], g["bond_status"], bond_state, g["bond_rep"], g["bond_break"])
         e._reported = np.array(g["bond_reported"], np.bool_)
         e._bond_out = np.zeros((e._bond_ij.shape[0], 4))
         return e

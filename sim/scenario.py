@@ -118,6 +118,9 @@ class Bond:
     strength_scale: float = 1.0
     #: critical-damping ratio of the bond springs (0 = none)
     damping: float = 0.0
+    #: post-peak softening s: the force falls linearly to zero at (1 + s) x the stretch at the
+    #: strength (0 = brittle, EDEM's Bonding V2; see :mod:`sim.kernels.bond`)
+    softening: float = 0.0
 
     @property
     def area(self) -> float:
@@ -333,6 +336,7 @@ class Scenario:
             ("bond.stiffness_scale", self.bond.stiffness_scale > 0, "must be > 0"),
             ("bond.strength_scale", self.bond.strength_scale > 0, "must be > 0"),
             ("bond.damping", self.bond.damping >= 0, "must be >= 0"),
+            ("bond.softening", 0 <= self.bond.softening <= 100, "must be in [0, 100] (0 = brittle)"),
             ("plate.x", self.box.x_min < self.plate.x < self.box.x_max, "must lie inside the box"),
             ("plate.width", 0 < self.plate.width < self.box.width, "must be > 0 and less than the box width"),
             ("plate.speed", self.plate.speed >= 0, "must be >= 0"),
@@ -392,6 +396,7 @@ _TOML_KEYS: dict[str, dict[str, tuple[str, float]]] = {
         "stiffness_scale": ("stiffness_scale", 1.0),
         "strength_scale": ("strength_scale", 1.0),
         "damping": ("damping", 1.0),
+        "softening": ("softening", 1.0),
     },
     "plate": {
         "width_mm": ("width", _MM),

@@ -471,3 +471,72 @@ def test_contacts_follow_the_frame_contract(base):
     assert c.fn_contact[0] > 0 and c.fn_contact[1] == 0.0  # 1-2 do not touch
     assert c.fn_bond[1] < 0  # grain 2 pulls away: the bond is in tension
     assert np.all(c.ft >= 0)
+
+
+# --- softening bonds (bond.softening > 0) --------------------------------------------------
+
+
+def _pull(eng, v, steps):
+    """(stretch m, bond normal force N) per step while grain 1 moves at v (fn_bond < 0 = tension)."""
+    out = []
+    for _ in range(steps):
+        eng.advance(1)
+        c = eng.contacts()
+        fn = float(c.fn_bond[0]) if len(c) else 0.0
+        p = eng.particles()
+        out.append((float(p.x[1] - p.x[0]) - 2 * R, fn))
+        if eng.pop_bond_breaks():
+            break
+    return np.array(out)
+
+
+@pytest.mark.parametrize("softening", [0.5, 2.0])
+def test_softening_bond_follows_the_bilinear_law_and_dissipates_its_area(base, softening):
+    """Pulled apart at constant speed, the bond force rises to the strength, then falls linearly to
+    zero at (1 + s) x the peak stretch, where the bond breaks; the work done on it is the area of
+    that triangle, s/2 x larger than the brittle bond's elastic energy at the peak."""
+    s = scenario(base, gravity=0.0, softening=softening)
+    v = 1e-3
+    eng = bonded_pair(s, [v, 0.0])
+    a = s.bond.area
+    kn_a = s.bond.normal_stiffness * s.bond.stiffness_scale * a
+    peak = s.effective_normal_strength * a  # N
+    u_peak = peak / kn_a
+    curve = _pull(eng, v, 400000)
+    u, f = curve[:, 0], -curve[:, 1]  # tension positive
+    assert eng.bond_tally() == (0, 1, 0)
+    # broke at (1 + s) u_peak, within a step's stretch
+    assert u[-1] == pytest.approx((1 + softening) * u_peak, abs=2 * v * eng.dt + 1e-3 * u_peak)
+    expected = np.where(u <= u_peak, kn_a * u, peak * ((1 + softening) * u_peak - u) / (softening * u_peak))
+    assert np.max(np.abs(f[:-1] - expected[:-1])) < 2e-3 * peak + kn_a * v * eng.dt
+    assert f.max() == pytest.approx(peak, rel=1e-3)
+    work = np.trapezoid(f, u)
+    assert work == pytest.approx(0.5 * peak * u_peak * (1 + softening), rel=5e-3)
+
+
+def test_softened_bond_unloads_along_the_secant_and_keeps_its_damage(base):
+    s = scenario(base, gravity=0.0, softening=1.0)
+    v = 1e-3
+    eng = bonded_pair(s, [v, 0.0])
+    kn_a = s.bond.normal_stiffness * s.bond.stiffness_scale * s.bond.area
+    u_peak = s.effective_normal_strength * s.bond.area / kn_a
+    steps = int(round(1.5 * u_peak / (v * eng.dt)))  # halfway down the softening branch
+    curve = _pull(eng, v, steps)
+    u1, f1 = curve[-1, 0], -curve[-1, 1]
+    assert 0 < f1 < kn_a * u1 * 0.9  # softened
+    eng.prescribe_motion([0, 1], [[0.0, 0.0], [-v, 0.0]], [0.0, 0.0])  # push back half way
+    back = _pull(eng, -v, steps // 3)
+    u2, f2 = back[-1, 0], -back[-1, 1]
+    assert f2 == pytest.approx(f1 * u2 / u1, rel=2e-3)  # on the secant through the origin
+    assert eng.bond_tally() == (1, 0, 0)
+
+
+def test_zero_softening_is_the_brittle_bond_bit_for_bit(base):
+    """softening = 0 must leave the committed brittle model exactly as it was."""
+    v = 1e-3
+    runs = []
+    for s in (scenario(base, gravity=0.0), scenario(base, gravity=0.0, softening=0.0)):
+        eng = bonded_pair(s, [v, 0.3 * v])
+        runs.append(_pull(eng, v, 200000))
+    assert np.array_equal(runs[0], runs[1])
+    assert runs[0][-1, 0] < 1.01 * runs[0][np.argmax(-runs[0][:, 1]), 0] + 2 * v * 1e-5  # snapped at the peak

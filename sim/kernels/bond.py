@@ -21,6 +21,19 @@ Potyondy-Cundall parallel-bond criteria,
 (in 2D the twisting term |M_t| R_B / J of tau is zero). If both are exceeded in one step the
 larger ratio stress/strength names the mode. A broken bond is gone for good; from the step it
 breaks the pair interacts through its Hertz-Mindlin contact alone.
+
+Softening (``softening = s > 0``; not in EDEM's Bonding V2, which is brittle, ``s = 0``): a
+bond that reaches its strength does not snap but softens, as the cohesive bonds of a clay do.
+With ``r = max(sigma / sigma_c, tau / tau_c)`` the stress ratio of the *elastic* forces (the
+incremental springs above), the bond carries ``(1 - D)`` times them, with a damage
+
+    D = 1 - (r_f - r) / (r (r_f - 1)),   r_f = 1 + s,   for 1 <= r <= r_f
+
+(never decreasing), so the force it transmits falls linearly from its peak at the strength
+(r = 1) to zero at ``1 + s`` times the stretch at the peak, where it breaks (bilinear cohesive
+law). It unloads along the secant (damage stays). The work of the softening branch,
+``s/2 * F_peak * u_peak`` per loading mode, is dissipated gradually instead of being released
+into the grains in one step.
 """
 
 from __future__ import annotations
@@ -52,6 +65,27 @@ def bond_failure(fn, ft, mb, area, inertia, radius, sigma_c, tau_c):
     if rs >= rt:
         return BROKEN_TENSION
     return BROKEN_SHEAR
+
+
+@jit_inline
+def bond_damage(fn, ft, mb, area, inertia, radius, sigma_c, tau_c, softening, damage):
+    """``(mode, damage)`` of a bond with elastic forces ``(fn, ft, mb)`` and its damage so far.
+
+    ``mode`` is 0 while it holds, else 1 (tension) or 2 (shear); with ``softening == 0`` this
+    is :func:`bond_failure` and the damage stays 0 (see the module docstring).
+    """
+    if softening <= 0.0:
+        return bond_failure(fn, ft, mb, area, inertia, radius, sigma_c, tau_c), 0.0
+    rs = (-fn / area + abs(mb) * radius / inertia) / sigma_c
+    rt = (abs(ft) / area) / tau_c
+    r = max(rs, rt)
+    if r <= 1.0:
+        return INTACT, damage
+    rf = 1.0 + softening
+    if r >= rf:
+        return (BROKEN_TENSION if rs >= rt else BROKEN_SHEAR), 1.0
+    d = 1.0 - (rf - r) / (r * (rf - 1.0))
+    return INTACT, max(damage, d)
 
 
 @jit_inline

@@ -37,4 +37,5 @@ V_LIMIT2 = 27  # squared speed above which the run counts as blown up, m^2/s^2
 ESCAPE_MARGIN = 28  # how far beyond a wall or the floor a grain may be before blow-up, m
 Y_CEILING = 29  # a grain above this y has been thrown out of the model, m
 GRAVITY_X = 30  # m/s^2 along +x (0 in the slope model; tilts gravity to model an incline)
-N_PARAMS = 31
+BOND_SOFTENING = 31  # post-peak softening of the bonds (0 = brittle; see sim.kernels.bond)
+N_PARAMS = 32

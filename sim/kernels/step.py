@@ -18,8 +18,8 @@ Per-pair arrays (parallel to the neighbour list): ``pair_hist (P, 4)`` = tangent
 (m), compressive contact normal force ``max(F_n, 0)`` (N), contact tangential force (N), touching flag (1.0 when the
 overlap was >= 0); ``pair_out (P, 4)`` = force on j (x, y, N), torque on i, torque on j (N m).
 Per-bond arrays: ``bond_ij (B, 2)`` int32, ``bond_status (B,)`` int8 (0 intact, 1 broken in
-tension, 2 in shear), ``bond_state (B, 3)`` = elastic normal force (N, + compression),
-tangential force (N), bending moment (N m); ``bond_rep (B, 2)`` = normal and tangential force
+tension, 2 in shear), ``bond_state (B, 4)`` = elastic normal force (N, + compression),
+tangential force (N), bending moment (N m) and damage (0-1, :func:`~sim.kernels.bond.bond_damage`); ``bond_rep (B, 2)`` = normal and tangential force
 transmitted (elastic + damping), ``bond_out (B, 4)`` like ``pair_out``, ``bond_break (B, 3)`` =
 time (s), x, y (m) of the break. Per-particle outputs: ``force (N, 2)``, ``torque (N,)``,
 ``plate_f (N, 2)`` the force of the plate on the grain. Wall history ``wall_xi (N, 4)``:
@@ -34,7 +34,7 @@ import numba
 
 from . import params as P
 from ._jit import jit, jit_inline, jit_parallel
-from .bond import INTACT, bond_damping, bond_failure, bond_update
+from .bond import INTACT, bond_damage, bond_damping, bond_update
 from .contact import hertz_mindlin, wall_contact
 
 #: status codes of :func:`run_steps`
@@ -130,8 +130,8 @@ def _bond_force(b, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_stat
     kn_i = prm[P.BOND_KN] * prm[P.BOND_INERTIA]
     fn, ft, mb = bond_update(bond_state[b, 0], bond_state[b, 1], bond_state[b, 2], vn, vt, dw,
                              kn_a, kt_a, kn_i, prm[P.DT])
-    mode = bond_failure(fn, ft, mb, area, prm[P.BOND_INERTIA], prm[P.BOND_RADIUS],
-                        prm[P.BOND_SIGMA], prm[P.BOND_TAU])
+    mode, damage = bond_damage(fn, ft, mb, area, prm[P.BOND_INERTIA], prm[P.BOND_RADIUS],
+                               prm[P.BOND_SIGMA], prm[P.BOND_TAU], prm[P.BOND_SOFTENING], bond_state[b, 3])
     if mode != INTACT:
         bond_status[b] = mode
         bond_break[b, 0] = t
@@ -139,6 +139,7 @@ def _bond_force(b, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_stat
         bond_break[b, 2] = pos[i, 1] + arm_i * ny
         for c in range(3):
             bond_state[b, c] = 0.0
+        bond_state[b, 3] = 1.0
         bond_rep[b, 0] = 0.0
         bond_rep[b, 1] = 0.0
         for c in range(4):
@@ -147,12 +148,14 @@ def _bond_force(b, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_stat
     bond_state[b, 0] = fn
     bond_state[b, 1] = ft
     bond_state[b, 2] = mb
+    bond_state[b, 3] = damage
     m_star = mass[i] * mass[j] / (mass[i] + mass[j])
     i_star = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
     dfn, dft, dmb = bond_damping(vn, vt, dw, m_star, i_star, kn_a, kt_a, kn_i, prm[P.BOND_ZETA])
-    fn += dfn
-    ft += dft
-    mb += dmb
+    keep = 1.0 - damage  # a softened bond transmits (1 - D) of its elastic and damping forces
+    fn = keep * (fn + dfn)
+    ft = keep * (ft + dft)
+    mb = keep * (mb + dmb)
     bond_rep[b, 0] = fn
     bond_rep[b, 1] = ft
     bond_out[b, 0] = fn * nx + ft * tx
