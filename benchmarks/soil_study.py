@@ -53,12 +53,6 @@ PAPER_ANGLE = {"A": 63.0, "B": 40.0, "C": 31.0}
 GROUPING_EXCLUDED = ("seed", "plate.position", "params_id")
 
 
-def _first_last(metrics, region: str, column: str) -> tuple[float, float] | None:
-    rows = [r for r in metrics.to_pylist() if r["region"] == region]
-    vals = [r[column] for r in rows if r[column] is not None and math.isfinite(r[column])]
-    return (vals[0], vals[-1]) if len(vals) >= 2 else None
-
-
 def score_log(log: str) -> dict:
     """Replay one log and return its score row (cached in ``<log>.score.json``)."""
     from replay.session import replay_log
@@ -73,15 +67,7 @@ def score_log(log: str) -> dict:
                 return d
         except (OSError, ValueError):
             pass
-    result = replay_log(path)
-    j = result.to_json()
-    region = result.summary.alarm_region
-    deg = _first_last(result.metrics, region, "avg_degree")
-    clu = _first_last(result.metrics, region, "clustering")
-    alarms = [a for a in result.summary.alarms if a.get("region") == region]
-    j["ii_degree_change"] = None if deg is None else deg[1] - deg[0]
-    j["ii_clustering_change"] = None if clu is None else clu[1] - clu[0]
-    j["ii_aspl_direction"] = alarms[0].get("direction") if alarms else None
+    j = replay_log(path).to_json()
     j["_stamp"] = stamp
     tmp = cache.with_suffix(".tmp")
     tmp.write_text(json.dumps(j))
@@ -149,10 +135,12 @@ def score_setting(runs: list[dict]) -> dict:
         out[f"angle_med_{p}"] = statistics.median(angles) if angles else None
         times = [r["alarm_time_s"] for r in by_pos[p] if r.get("alarm_time_s") is not None]
         out[f"alarm_med_{p}"] = statistics.median(times) if times else None
-    out["ii_degree_falls"] = _share(None if r.get("ii_degree_change") is None else r["ii_degree_change"] < 0 for r in abc)
-    out["ii_clustering_rises"] = _share(None if r.get("ii_clustering_change") is None else r["ii_clustering_change"] > 0
+    out["ii_degree_falls"] = _share(None if r.get("alarm_region_avg_degree_change") is None
+                                  else r["alarm_region_avg_degree_change"] < 0 for r in abc)
+    out["ii_clustering_rises"] = _share(None if r.get("alarm_region_clustering_change") is None
+                                      else r["alarm_region_clustering_change"] > 0
                                         for r in abc)
-    out["ii_aspl_up"] = _share(None if r.get("ii_aspl_direction") is None else r["ii_aspl_direction"] == "increase"
+    out["ii_aspl_up"] = _share(None if r.get("alarm_direction") is None else r["alarm_direction"] == "increase"
                                for r in abc)
     runouts = [r.get("slide_mm") for r in slipped if r.get("slide_mm") is not None]
     out["slide_med_mm"] = statistics.median(runouts) if runouts else None

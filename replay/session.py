@@ -9,6 +9,7 @@ the live run, to the last digit, because it is the same code on the same records
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,9 +55,21 @@ class ReplayResult:
             return None
         return s.e_peak_time_s - s.alarm_detected_time_s
 
+    def region_change(self, metric: str, region: str | None = None) -> float | None:
+        """Last minus first finite value of ``metric`` in ``region`` (default the alarm region)."""
+        region = region or self.summary.alarm_region
+        names = self.metrics.column_names if self.metrics is not None else []
+        if metric not in names or "region" not in names:
+            return None
+        vals = [v for g, v in zip(self.metrics.column("region").to_pylist(), self.metrics.column(metric).to_pylist())
+                if g == region and v is not None and math.isfinite(v)]
+        return vals[-1] - vals[0] if len(vals) >= 2 else None
+
     def to_json(self) -> dict[str, Any]:
         """The ``slopewatch replay --json`` summary (SI units)."""
         s = self.summary
+        first_alarm = next((a for a in s.alarms if a.get("region") == s.alarm_region
+                            and a.get("metric") == s.alarm_metric), None)
         burst = break_burst_time(self.breaks)
         return {
             "log": str(self.path),
@@ -86,6 +99,12 @@ class ReplayResult:
             "seed": self.scenario.seed,
             "strength_reduction": self.scenario.strength_reduction,
             "probe_e_mode": self.scenario.probe_e.mode,
+            # the paper's zone II trends (4.1): degree falls, clustering rises, the path jumps
+            "alarm_region_avg_degree_change": self.region_change("avg_degree"),
+            "alarm_region_clustering_change": self.region_change("clustering"),
+            "alarm_region_efficiency_change": self.region_change("efficiency"),
+            "alarm_region_components_change": self.region_change("components"),
+            "alarm_direction": None if first_alarm is None else first_alarm.get("direction"),
             **{k: v for m in PROBE_MODES if m in self.probe_series
                for k, v in summary_fields(self.probe_series[m], s.alarm_time_s,
                                           self.scenario.plate.load_duration).items()},

@@ -5,11 +5,17 @@ replayed through the monitor, and scored: alarm onset against the E probe's peak
 velocity, lead time, slip angle, bonds broken. A quiet run (the pile at rest under gravity,
 the plate never touching) scores false alarms. The checks are the paper's claims:
 
-1. A, B and C alarm, each within ``tolerance`` (0.01 s in the paper) of its E peak;
+1. A, B and C alarm, each within ``tolerance`` (0.01 s in the paper) of its E peak -- the
+   downward peak of probe E as the scenario reads it (``probe_e.mode``; both readings and both
+   peaks are in the rows, :mod:`replay.probe_e`);
 2. D neither alarms nor slips;
 3. alarm onsets ordered A < B < C (farther from the crest, later);
 4. slip angles ordered A > B > C (paper: 63, 40, 31 degrees);
-5. the quiet pile at rest does not alarm.
+5. the quiet pile at rest does not alarm;
+6. a slip at A, B or C comes to rest: the face slides at most ``RUNOUT_MM`` along the crack
+   (3.2: "only a small amount of soil particles slide down"), and probe E's followed grains
+   are at rest within ``REST_AFTER_STOP_S`` of the plate stopping ("when the loading is
+   stopped, most of the soil particles gradually return to the stable state").
 
 Plate positions between the named ones (given as x in mm) are held to the same claims: one
 between A and C to 1, 3 and 4 in its place by distance from the crest, one beyond D to 2.
@@ -40,6 +46,22 @@ PAPER = {
 }
 
 REST = "rest"  # the quiet run: plate placed but not moving, gravity only
+#: a slid face that moved farther than this along its crack ran out (claim 6), mm
+RUNOUT_MM = 20.0
+#: probe E must be at rest this soon after the plate stops (claim 6), s
+REST_AFTER_STOP_S = 0.2
+#: per-run replay fields copied into the validation rows
+ROW_FIELDS = ("alarm_time_s", "alarm_detected_time_s", "detection_delay_s", "e_peak_time_s",
+              "e_peak_vy_m_s", "alarm_minus_peak_s", "lead_time_s", "slip_angle_deg", "slide_mm",
+              "crack_time_s", "alarm_minus_crack_s", "displacement_slip_angle_deg", "bonds_broken",
+              "first_break_time_s", "break_burst_time_s", "alarm_minus_burst_s", "frames", "status",
+              "probe_e_mode", "alarm_direction", "alarm_region_avg_degree_change",
+              "alarm_region_clustering_change", "alarm_region_efficiency_change",
+              "alarm_region_components_change",
+              *(f"{pre}e_{m}_{what}" for m in ("followed", "bin")
+                for pre, what in (("", "down_peak_time_s"), ("", "up_peak_time_s"), ("", "rest_time_s"),
+                                  ("", "rest_after_plate_stop_s"), ("alarm_minus_", "down_s"),
+                                  ("alarm_minus_", "up_s"))))
 
 
 def position_scenarios(base: Scenario, positions: Sequence[str], seeds: Sequence[int]) -> list[Scenario]:
@@ -98,11 +120,8 @@ def score(result: ReplayResult | None, outcome: RunOutcome) -> dict[str, Any]:
                            "strength_reduction": s.strength_reduction, "error": outcome.error}
     if result is not None:
         j = result.to_json()
-        for key in ("alarm_time_s", "alarm_detected_time_s", "detection_delay_s", "e_peak_time_s",
-                    "e_peak_vy_m_s", "alarm_minus_peak_s", "lead_time_s", "slip_angle_deg", "slide_mm",
-                    "crack_time_s", "alarm_minus_crack_s", "displacement_slip_angle_deg", "bonds_broken",
-                    "first_break_time_s", "break_burst_time_s", "alarm_minus_burst_s", "frames", "status"):
-            row[key] = j[key]
+        for key in ROW_FIELDS:
+            row[key] = j.get(key)
     row["paper_slip_angle_deg"] = paper.get("slip_angle_deg")
     row["paper_alarm_time_s"] = paper.get("alarm_time_s")
     row["slip_angle_minus_paper_deg"] = _diff(row.get("slip_angle_deg"), row["paper_slip_angle_deg"])
@@ -151,6 +170,16 @@ def checks_for_seed(rows: list[dict[str, Any]], seed: int, tolerance: float,
             out.append(Check(f"{pos} alarms near its E peak", seed, abs(gap) <= tolerance,
                              f"{pos}: alarm {a:.4f} s, E peak {p:.4f} s, off by {gap:+.4f} s "
                              f"(tolerance {tolerance:g} s)"))
+    for r in slipping:
+        if r.get("slip_angle_deg") is None:
+            continue
+        pos, slide = r["position"], r.get("slide_mm") or 0.0
+        rest = r.get("e_followed_rest_after_plate_stop_s")
+        out.append(Check(f"{pos} slip comes to rest", seed,
+                         slide <= RUNOUT_MM and rest is not None and rest <= REST_AFTER_STOP_S,
+                         f"{pos}: face slid {slide:.1f} mm (limit {RUNOUT_MM:g}), E at rest "
+                         + ("never" if rest is None else f"{rest:.3f} s") + " after the plate stopped "
+                         f"(limit {REST_AFTER_STOP_S:g} s)"))
     for r in quiet:
         pos = r["position"]
         calm = r.get("alarm_time_s") is None and r.get("slip_angle_deg") is None
@@ -246,15 +275,17 @@ def table_markdown(v: Validation) -> str:
     for r in v.rows:
         lines.append("| " + " | ".join(cell(r.get(c)) for c in TABLE_COLUMNS) + " |")
     lines += ["", "Over seeds (median and range):", "",
-              "| position | runs | alarms | slips | alarm - E peak (s) | lead time (s) | alarm - break burst (s) | alarm - crack through (s) | slip angle (deg) | paper slip angle (deg) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "| position | runs | alarms | slips | alarm - E peak (s) | alarm - E down, bin (s) | alarm - E down, followed (s) | alarm - E up, bin (s) | alarm - E up, followed (s) | lead time (s) | alarm - break burst (s) | alarm - crack through (s) | slip angle (deg) | slide (mm) | paper slip angle (deg) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for pos in dict.fromkeys(r["position"] for r in v.rows):
         rs = [r for r in v.rows if r["position"] == pos]
         lines.append(f"| {pos} | {len(rs)} | {sum(r.get('alarm_time_s') is not None for r in rs)} | "
                      f"{sum(r.get('slip_angle_deg') is not None for r in rs)} | "
-                     f"{_spread(rs, 'alarm_minus_peak_s')} | {_spread(rs, 'lead_time_s')} | "
+                     f"{_spread(rs, 'alarm_minus_peak_s')} | {_spread(rs, 'alarm_minus_e_bin_down_s')} | "
+                     f"{_spread(rs, 'alarm_minus_e_followed_down_s')} | {_spread(rs, 'alarm_minus_e_bin_up_s')} | "
+                     f"{_spread(rs, 'alarm_minus_e_followed_up_s')} | {_spread(rs, 'lead_time_s')} | "
                      f"{_spread(rs, 'alarm_minus_burst_s')} | {_spread(rs, 'alarm_minus_crack_s')} | "
-                     f"{_spread(rs, 'slip_angle_deg', '.1f')} | "
+                     f"{_spread(rs, 'slip_angle_deg', '.1f')} | {_spread(rs, 'slide_mm', '.1f')} | "
                      f"{cell(PAPER.get(pos, {}).get('slip_angle_deg'))} |")
     lines += ["", f"Checks (tolerance {v.tolerance:g} s): {'all passed' if v.passed else 'FAILED'}", ""]
     for c in v.checks:

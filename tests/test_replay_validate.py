@@ -4,15 +4,26 @@ from replay.validate import REST, checks_for_seed, position_scenarios, table_mar
 from sim.scenario import load_scenario
 
 
-def _row(pos, alarm, peak, angle, seed=1):
-    return {"position": pos, "seed": seed, "alarm_time_s": alarm, "e_peak_time_s": peak, "slip_angle_deg": angle}
+def _row(pos, alarm, peak, angle, seed=1, slide=2.0, rest=0.1):
+    return {"position": pos, "seed": seed, "alarm_time_s": alarm, "e_peak_time_s": peak, "slip_angle_deg": angle,
+            "slide_mm": None if angle is None else slide, "e_followed_rest_after_plate_stop_s": rest}
 
 
 def test_checks_pass_on_the_papers_own_numbers():
     rows = [_row("A", 0.200, 0.205, 63.0), _row("B", 0.300, 0.302, 40.0), _row("C", 0.600, 0.595, 31.0),
             _row("D", None, 0.8, None), _row(REST, None, 0.1, None)]
     checks = checks_for_seed(rows, 1, tolerance=0.01)
-    assert len(checks) == 7 and all(c.passed for c in checks), [c.detail for c in checks if not c.passed]
+    assert len(checks) == 10 and all(c.passed for c in checks), [c.detail for c in checks if not c.passed]
+
+
+def test_a_slip_that_runs_out_or_never_stops_fails_the_rest_claim():
+    rows = [_row("A", 0.2, 0.2, 63.0, slide=55.0), _row("B", 0.3, 0.3, 40.0, rest=None),
+            _row("C", 0.6, 0.6, 31.0, rest=0.35), _row("D", None, 0.8, None)]
+    checks = {c.name: c for c in checks_for_seed(rows, 1, tolerance=0.01)}
+    assert checks["A slip comes to rest"].detail.startswith("A: face slid 55.0 mm (limit 20)")
+    assert "E at rest never" in checks["B slip comes to rest"].detail
+    assert not any(checks[f"{p} slip comes to rest"].passed for p in "ABC")
+    assert "D slip comes to rest" not in checks  # only slips at A-C are held to it
 
 
 def test_checks_say_which_failed_and_by_how_much():
