@@ -242,7 +242,10 @@ def _key_fields(scenario: Scenario, stage: str) -> dict:
         "box": s["box"],
         "grains": {k: s["pile"][k] for k in ("particle_diameter", "diameter_spread", "height")},
         "material": s["material"],
-        "bond": s["bond"],  # the automatic time step may include the bond spring limits
+        # the bed is unbonded: of the bonds only what sets the automatic time step (their spring
+        # limits) can change it, so beds are shared by scenarios whose bonds differ in strength,
+        # damping or softening (only the short bonded rest stage is packed again)
+        "bond": {k: s["bond"][k] for k in ("normal_stiffness", "tangential_stiffness", "stiffness_scale", "radius")},
         "settle": {"settle_time": s["packing"]["settle_time"], "rest_speed": s["packing"]["rest_speed"]},
         "run": {k: s["run"][k] for k in ("dt_safety", "gravity")},
     }
@@ -265,6 +268,10 @@ def pile_key(scenario: Scenario, stage: str = "pile") -> str:
     True
     >>> pile_key(s) == pile_key(s.with_overrides(seed=s.seed + 1))
     False
+    >>> from dataclasses import replace
+    >>> soft = replace(s, bond=replace(s.bond, softening=1.0, strength_scale=0.5))
+    >>> pile_key(soft, "bed") == pile_key(s, "bed"), pile_key(soft) == pile_key(s)
+    (True, False)
     """
     if stage not in ("bed", "pile"):
         raise ValueError(f"stage must be 'bed' or 'pile', got {stage!r}")
