@@ -251,7 +251,7 @@ def _key_fields(scenario: Scenario, stage: str) -> dict:
     }
     if stage == "bed":
         return bed
-    return {"bed": bed, "pile": s["pile"], "packing": s["packing"]}
+    return {"bed": bed, "pile": s["pile"], "packing": s["packing"], "bond": s["bond"]}
 
 
 def pile_key(scenario: Scenario, stage: str = "pile") -> str:
