@@ -67,7 +67,7 @@ def score_log(log: str) -> dict:
                 return d
         except (OSError, ValueError):
             pass
-    j = replay_log(path).to_json()
+    j = replay_log(path).to_dict()
     j["_stamp"] = stamp
     tmp = cache.with_suffix(".tmp")
     tmp.write_text(json.dumps(j))

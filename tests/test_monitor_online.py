@@ -13,10 +13,11 @@ from monitor.detectors import JumpDetector
 from monitor.metrics import networkx_metrics
 from monitor.network import make_edge_rule
 from monitor.online import (AlarmEvent, JsonLinesSink, LagMeter, McapSink, MetricsEvent, Monitor,
-                            MonitorError, ParquetSink, TextSink, open_records, run)
+                            MonitorError, ParquetSink, TextSink, run)
 from monitor.synthetic import crack_run, hex_pile_frame, write_crack_log
 from sim.frame import Frame, ProbeSample, RunEnd
 from sim.scenario import load_scenario
+from sim.log import open_records
 
 FRAMES, CRACK = 40, 28
 
@@ -129,17 +130,41 @@ def test_settings_are_checked(scenario):
 
 
 def test_other_metrics_can_be_watched(scenario, records):
-    mon = Monitor(scenario, watch=[("II", "avg_shortest_path"), ("II", "efficiency")],
-                  detector_factory=lambda: JumpDetector(direction="both"))
-    alarms = [e for e in all_events(mon, records) if isinstance(e, AlarmEvent)]
-    assert {a.metric for a in alarms} <= {"avg_shortest_path", "efficiency"}
-    assert mon.summary().alarm_metric == "avg_shortest_path"
+    """Each watched (region, metric) gets its own detector: the largest component's average
+    shortest path jumps with the crack as the whole region's does, the component count does
+    not change at the crack; the summary's alarm is the first watched series."""
+    watch = [("II", "avg_shortest_path"), ("II", "largest_component_avg_shortest_path"), ("II", "efficiency")]
+    mon = Monitor(scenario, watch=watch)
+    alarms = {a.metric: a.alarm for a in all_events(mon, records) if isinstance(a, AlarmEvent)}
+    assert set(alarms) == {"avg_shortest_path", "largest_component_avg_shortest_path"}
+    assert all(a.onset_index == CRACK and a.direction == "increase" for a in alarms.values())
+    assert set(mon.detectors) == set(watch)
+    s = mon.summary()
+    assert s.alarm_metric == "avg_shortest_path" and s.alarm_time_s == pytest.approx(CRACK * 1e-3)
 
 
-def test_current_membership_runs(scenario, records):
-    mon = Monitor(scenario, membership="current")
-    events = all_events(mon, records[:10])
-    assert len([e for e in events if isinstance(e, MetricsEvent)]) == 5 * 5
+def test_current_membership_follows_the_grains(scenario, records):
+    """With membership "current" a grain counts in the region it is in now; with "initial" in
+    the one it started in. Moving every grain 30 mm to the right moves grains across region
+    borders: the node counts follow the new positions (counted here with Region.contains)."""
+    first = records[0]
+    p = first.particles
+    moved_p = type(p).from_arrays(id=p.id, x=p.x + 0.03, y=p.y, vx=p.vx, vy=p.vy, omega=p.omega,
+                                  radius=p.radius)
+    moved = Frame(1, first.t + 0.001, moved_p, first.contacts)
+    nodes = {}
+    for mode in ("initial", "current"):
+        mon = Monitor(scenario, membership=mode)
+        events = [e for f in (first, moved) for e in mon.process(f) if isinstance(e, MetricsEvent)]
+        nodes[mode] = {(e.frame, e.region): e.metrics.nodes for e in events}
+    layout = Monitor(scenario).layout
+    for region in layout.regions:
+        before = int(region.contains(p.x, p.y).sum())
+        after = int(region.contains(moved_p.x, moved_p.y).sum())
+        assert nodes["initial"][(0, region.name)] == nodes["current"][(0, region.name)] == before
+        assert nodes["initial"][(1, region.name)] == before
+        assert nodes["current"][(1, region.name)] == after
+    assert any(nodes["current"][(1, r)] != nodes["initial"][(1, r)] for r in layout.names)
 
 
 def test_sinks(scenario, records, tmp_path):
@@ -236,9 +261,10 @@ def events_json(lines):
 
 
 def test_offline_file_stream_and_live_follow_are_identical(scenario, log_path, tmp_path):
-    def monitored(records, scen):
+    def monitored(reader, scen):
         buf = io.StringIO()
-        run(records, Monitor(scen), [JsonLinesSink(buf)])
+        with reader:
+            run(reader, Monitor(scen), [JsonLinesSink(buf)])
         return events_json(buf.getvalue())
 
     offline = monitored(*open_records(str(log_path)))
@@ -248,9 +274,10 @@ def test_offline_file_stream_and_live_follow_are_identical(scenario, log_path, t
     writer = subprocess.Popen([sys.executable, "-m", "monitor.synthetic", str(live_path), "0.005",
                                str(FRAMES), str(CRACK)], stderr=subprocess.DEVNULL)
     try:
-        records, scen = open_records(str(live_path), follow=True, wait_timeout=30)
+        reader, scen = open_records(live_path, follow=True, wait_timeout=30)
         buf = io.StringIO()
-        run(records, Monitor(scen), [JsonLinesSink(buf)], lag=LagMeter())
+        with reader:
+            run(reader, Monitor(scen), [JsonLinesSink(buf)], lag=LagMeter())
     finally:
         assert writer.wait(timeout=60) == 0
     live = events_json(buf.getvalue())
@@ -262,7 +289,7 @@ def test_offline_file_stream_and_live_follow_are_identical(scenario, log_path, t
 
 
 def test_monitoring_a_log_never_imports_numba(log_path):
-    code = ("import sys; from monitor.online import Monitor, open_records, run; "
+    code = ("import sys; from monitor.online import Monitor, run; from sim.log import open_records; "
             "import itertools; "
             f"records, s = open_records({str(log_path)!r}); run(itertools.islice(records, 8), Monitor(s)); "
             "print('numba' in sys.modules)")
@@ -283,7 +310,7 @@ def test_quick_run_between_a_and_b_alarms_between_first_breaks_and_e_peak(tmp_pa
 
     from sim.scenario import Scenario
 
-    s = load_scenario("quick").with_overrides(plate_position=-0.0275)
+    s = load_scenario("quick").with_overrides(plate_x=-0.0275)
     path = tmp_path / "q.mcap"
     run_scenario(s, path, pile=quick_pile, cache_dir=pile_cache)
     log = open_log(path)
