@@ -115,6 +115,21 @@ class ProbeSeries:
         hits = np.flatnonzero(long_enough)
         return float(self.t[hits[0]]) if hits.size else None
 
+    def at_rest_over(self, t0: float, t1: float | None = None, *, speed: float = REST_SPEED) -> bool:
+        """Whether E's speed is below ``speed`` in every frame from ``t0`` to ``t1`` (s; default
+        the last frame). False when no frame falls in the interval.
+
+        Examples
+        --------
+        >>> t = np.arange(0, 0.1, 0.001)
+        >>> s = ProbeSeries("followed", t, 0 * t, np.where(t < 0.05, -0.01, 0.0), np.ones_like(t))
+        >>> s.at_rest_over(0.06), s.at_rest_over(0.04)
+        (True, False)
+        """
+        t1 = float(self.t[-1]) if t1 is None and self.t.size else t1
+        inside = (self.t >= t0 - 1e-12) & (self.t <= (t1 if t1 is not None else -np.inf) + 1e-12)
+        return bool(inside.any() and np.all(self.speed[inside] < speed))
+
     def return_to_rest(self, *, speed: float = REST_SPEED, window: float = REST_WINDOW) -> float | None:
         """When E comes back to rest after its fastest motion, s (paper 4.2: "the velocity time
         history curves of E tend to zero at ..."); None if it never does."""

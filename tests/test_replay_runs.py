@@ -65,11 +65,13 @@ def test_local_pool_and_dask_cluster_give_identical_rows(tmp_path, spec_file, pi
 
 
 def test_srm_on_quick_runs_consistent_bisection(tmp_path, pile_cache, quick_pile):
-    """Each run's verdict is read back from its own log (the E probe's mean speed over the
-    last 5 % of the run against the threshold), and the bisection is consistent with the
-    verdicts: every failed k above every stable one, F_s the largest stable k."""
+    """Each run's verdict is read back from its own log (failed = the E probe's followed
+    grains not below the threshold in every frame of the last REST_WINDOW of the run), and the
+    bisection is consistent with the verdicts: every failed k above every stable one, F_s the
+    largest stable k."""
     import math
 
+    from replay.probe_e import REST_WINDOW
     from sim.frame import Frame, ProbeSample
     from sim.log import open_log
 
@@ -83,10 +85,10 @@ def test_srm_on_quick_runs_consistent_bisection(tmp_path, pile_cache, quick_pile
         with open_log(r["log"]) as log:
             assert log.scenario["strength_reduction"] == r["k"]
             t_end = max(rec.t for rec in log.records() if isinstance(rec, Frame))
-            tail = [math.hypot(p.vx, p.vy) for p in log.scalars(ProbeSample) if p.t >= t_end - 0.05 * 0.02]
-        speed = sum(tail) / len(tail)
-        assert r["final_e_speed_m_s"] == pytest.approx(speed, rel=1e-12)
-        assert r["failed"] == (speed > 1e-3)
+            tail = [math.hypot(p.vx, p.vy) for p in log.scalars(ProbeSample) if p.t >= t_end - REST_WINDOW - 1e-12]
+        assert base.probe_e.mode == "followed"  # so /probe_e carries what the verdict reads
+        assert r["final_e_speed_m_s"] == pytest.approx(sum(tail) / len(tail), rel=1e-12)
+        assert r["failed"] == (max(tail) >= 1e-3)
     stable = [r["k"] for r in j["runs"] if not r["failed"]]
     failed = [r["k"] for r in j["runs"] if r["failed"]]
     assert not stable or not failed or max(stable) < min(failed)

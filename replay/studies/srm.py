@@ -211,7 +211,7 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
                 m = failure_measures(result, window)
                 e = result.probe_series["followed"]
                 t_end = float(e.t[-1]) if e.t.size else 0.0
-                failed = e.at_rest_from(t_end - window, speed=velocity_threshold, window=window) is None
+                failed = not e.at_rest_over(t_end - window, speed=velocity_threshold)
                 searches[p].record(k, failed)
                 rows.append({"position": p, "k": k, "failed": failed, **m,
                              "e_settle_time_s": e.return_to_rest(speed=velocity_threshold, window=window),
