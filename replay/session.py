@@ -9,6 +9,7 @@ the live run, to the last digit, because it is the same code on the same records
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +22,7 @@ from sim.frame import BondBreak, Frame, PlateSample, ProbeSample
 from sim.log import open_log
 from sim.scenario import Scenario
 
+from .probe_e import MODES as PROBE_MODES, ProbeSeries, ProbeTracker
 from .response import CrackSurface, SlipSurface, crack_surface, slip_surface
 from .summary import RunSummary
 
@@ -45,6 +47,18 @@ class ReplayResult:
     snapshots: dict[float, Frame] = field(default_factory=dict)
     slip: CrackSurface | None = None
     displacement_slip: SlipSurface | None = None
+    #: probe E recomputed from the frames in both readings (:mod:`replay.probe_e`)
+    probe_series: dict[str, ProbeSeries] = field(default_factory=dict)
+
+    def region_change(self, metric: str, region: str | None = None) -> float | None:
+        """Last minus first finite value of ``metric`` in ``region`` (default the alarm region)."""
+        region = region or self.summary.alarm_region
+        names = self.metrics.column_names if self.metrics is not None else []
+        if metric not in names or "region" not in names:
+            return None
+        vals = [v for g, v in zip(self.metrics.column("region").to_pylist(), self.metrics.column(metric).to_pylist())
+                if g == region and v is not None and math.isfinite(v)]
+        return vals[-1] - vals[0] if len(vals) >= 2 else None
 
     @property
     def lead_time_s(self) -> float | None:
@@ -131,10 +145,12 @@ def replay_log(path: str | Path, *, monitor: Monitor | Callable[[Scenario], Moni
         t0, t1 = log.t_start or 0.0, log.t_end or 0.0
         pending = sorted([*snapshot_times, *(t0 + f * (t1 - t0) for f in snapshot_fractions)])
         collector = _MetricsCollector()
+        tracker = ProbeTracker(scenario.probe_e_xy, scenario.probe_e.radius)
 
         def tap(records: Iterable) -> Iterator:
             for r in records:
                 if isinstance(r, Frame):
+                    tracker.update(r)
                     frames.setdefault("first", r)
                     frames["last"] = r
                     while pending and r.t >= pending[0] - 1e-12:
@@ -157,4 +173,5 @@ def replay_log(path: str | Path, *, monitor: Monitor | Callable[[Scenario], Moni
                              min_crest_drop=scenario.pile.particle_diameter)
     return ReplayResult(path=path, scenario=scenario, summary=summary, metrics=metrics_table(collector.rows),
                         probe=probe, plate=plate, breaks=breaks, first_frame=first, last_frame=last,
-                        snapshots=snapshots, slip=slip, displacement_slip=moved)
+                        snapshots=snapshots, slip=slip, displacement_slip=moved,
+                        probe_series={m: tracker.series(m) for m in PROBE_MODES})

@@ -56,14 +56,45 @@ class RunSummary:
     plate_position: str | None
     seed: int
     strength_reduction: float
+    #: how the scenario reads probe E (the ``e_peak_*`` columns above); both readings follow
+    probe_e_mode: str = "followed"
+    #: zone II's trends (paper 4.1): last minus first value in the alarm region
+    alarm_region_avg_degree_change: float | None = None
+    alarm_region_clustering_change: float | None = None
+    alarm_region_efficiency_change: float | None = None
+    alarm_region_components_change: float | None = None
+    #: which way the alarm's jump went: "increase" or "decrease"
+    alarm_direction: str | None = None
+    #: probe E from the frames as followed grains and as a fixed bin (:mod:`replay.probe_e`):
+    #: downward and upward peaks (s, m/s), the return to rest after its fastest motion (s), how
+    #: long after the plate stopped it was at rest (s), the alarm onset minus each peak (s)
+    e_followed_down_peak_time_s: float | None = None
+    e_followed_down_peak_vy_m_s: float | None = None
+    e_followed_up_peak_time_s: float | None = None
+    e_followed_up_peak_vy_m_s: float | None = None
+    e_followed_rest_time_s: float | None = None
+    e_followed_rest_after_plate_stop_s: float | None = None
+    alarm_minus_e_followed_down_s: float | None = None
+    alarm_minus_e_followed_up_s: float | None = None
+    e_bin_down_peak_time_s: float | None = None
+    e_bin_down_peak_vy_m_s: float | None = None
+    e_bin_up_peak_time_s: float | None = None
+    e_bin_up_peak_vy_m_s: float | None = None
+    e_bin_rest_time_s: float | None = None
+    e_bin_rest_after_plate_stop_s: float | None = None
+    alarm_minus_e_bin_down_s: float | None = None
+    alarm_minus_e_bin_up_s: float | None = None
 
     @classmethod
     def from_replay(cls, result) -> "RunSummary":
         """The summary of a :class:`~replay.session.ReplayResult` (its monitor summary, slip
         surfaces, bond breaks and scenario)."""
+        from .probe_e import summary_fields
         from .response import break_burst_time
 
         s, slip, scenario = result.summary, result.slip, result.scenario
+        first_alarm = next((a for a in s.alarms if a.get("region") == s.alarm_region
+                            and a.get("metric") == s.alarm_metric), None)
         burst = break_burst_time(result.breaks)
         return cls(
             log=str(result.path), frames=s.frames,
@@ -83,7 +114,15 @@ class RunSummary:
             break_burst_time_s=burst, alarm_minus_burst_s=_minus(s.alarm_time_s, burst),
             status=s.status, edge_rule=s.edge_rule,
             plate_x_mm=scenario.plate.x * 1e3, plate_position=scenario.plate.position,
-            seed=scenario.seed, strength_reduction=scenario.strength_reduction)
+            seed=scenario.seed, strength_reduction=scenario.strength_reduction,
+            probe_e_mode=scenario.probe_e.mode,
+            alarm_region_avg_degree_change=result.region_change("avg_degree"),
+            alarm_region_clustering_change=result.region_change("clustering"),
+            alarm_region_efficiency_change=result.region_change("efficiency"),
+            alarm_region_components_change=result.region_change("components"),
+            alarm_direction=None if first_alarm is None else first_alarm.get("direction"),
+            **{k: v for m, series in result.probe_series.items()
+               for k, v in summary_fields(series, s.alarm_time_s, scenario.plate.load_duration).items()})
 
     @classmethod
     def columns(cls) -> tuple[str, ...]:

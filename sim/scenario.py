@@ -45,6 +45,10 @@ def builtin_scenarios() -> tuple[str, ...]:
 PAPER_PLATE_POSITIONS_MM = {"A": -52.5, "B": -62.5, "C": -72.5, "D": -82.5}
 
 
+#: how probe E picks its grains (see :class:`ProbeE`)
+PROBE_E_MODES = ("followed", "bin")
+
+
 class ScenarioError(ValueError):
     """A scenario file or value is invalid; the message names the file and the key."""
 
@@ -121,6 +125,9 @@ class Bond:
     strength_scale: float = 1.0
     #: critical-damping ratio of the bond springs (0 = none)
     damping: float = 0.0
+    #: post-peak softening s: the force falls linearly to zero at (1 + s) x the stretch at the
+    #: strength (0 = brittle, EDEM's Bonding V2; see :mod:`sim.kernels.bond`)
+    softening: float = 0.0
 
     @property
     def area(self) -> float:
@@ -154,12 +161,21 @@ class Plate:
 
 @dataclass(frozen=True)
 class ProbeE:
-    """Monitoring point E at the crest: the mean velocity of grains within ``radius`` of it."""
+    """Monitoring point E at the crest: the mean velocity of grains within ``radius`` of it.
+
+    ``mode`` says which grains: ``"followed"`` -- those within ``radius`` of E at t = 0,
+    followed through the run (a surface marker in a model test); ``"bin"`` -- those whose
+    centres are within ``radius`` of E in each frame (a fixed measuring bin, as EDEM Analyst's
+    bins and EDEMpy's binned properties average the particles inside a bin at each saved
+    step; an empty bin reads 0). Replay computes both from the frames; ``mode`` decides which
+    one the simulator publishes on ``/probe_e``.
+    """
 
     #: position of E, m; None = at the crest on the pile surface
     x: float | None = None
     y: float | None = None
     radius: float = 0.006
+    mode: str = "followed"
 
 
 @dataclass(frozen=True)
@@ -350,12 +366,14 @@ class Scenario:
             ("bond.stiffness_scale", self.bond.stiffness_scale > 0, "must be > 0"),
             ("bond.strength_scale", self.bond.strength_scale > 0, "must be > 0"),
             ("bond.damping", self.bond.damping >= 0, "must be >= 0"),
+            ("bond.softening", 0 <= self.bond.softening <= 100, "must be in [0, 100] (0 = brittle)"),
             ("plate.x", self.box.x_min < self.plate.x < self.box.x_max, "must lie inside the box"),
             ("plate.width", 0 < self.plate.width < self.box.width, "must be > 0 and less than the box width"),
             ("plate.speed", self.plate.speed >= 0, "must be >= 0"),
             ("plate.load_duration", self.plate.load_duration >= 0, "must be >= 0"),
             ("plate.start_gap", self.plate.start_gap >= 0, "must be >= 0"),
             ("probe_e.radius", self.probe_e.radius > 0, "must be > 0"),
+            ("probe_e.mode", self.probe_e.mode in PROBE_E_MODES, f"must be one of {', '.join(PROBE_E_MODES)}"),
             ("packing.settle_time", self.packing.settle_time >= 0, "must be >= 0"),
             ("packing.rest_time", self.packing.rest_time >= 0, "must be >= 0"),
             ("packing.rest_speed", self.packing.rest_speed > 0, "must be > 0"),
@@ -509,6 +527,7 @@ _TOML_KEYS: dict[str, dict[str, tuple[str, float]]] = {
         "stiffness_scale": ("stiffness_scale", 1.0),
         "strength_scale": ("strength_scale", 1.0),
         "damping": ("damping", 1.0),
+        "softening": ("softening", 1.0),
     },
     "plate": {
         "width_mm": ("width", _MM),
@@ -576,7 +595,8 @@ def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenar
         table = data.get(sec, {})
         if not isinstance(table, dict):
             raise ScenarioError(f"{source}: [{sec}] must be a table")
-        allowed = set(keymap) | ({"position", "x_mm", "positions_mm"} if sec == "plate" else set())
+        allowed = set(keymap) | ({"position", "x_mm", "positions_mm"} if sec == "plate" else set()) \
+            | ({"mode"} if sec == "probe_e" else set())
         bad = set(table) - allowed
         if bad:
             raise ScenarioError(f"{source}: unknown key(s) in [{sec}]: {', '.join(sorted(bad))}")
@@ -585,6 +605,8 @@ def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenar
             if key in table:
                 kwargs[name] = _number(table[key], f"{source}: {sec}.{key}") * factor
         section = replace(getattr(defaults, sec), **kwargs)
+        if sec == "probe_e" and "mode" in table:
+            section = replace(section, mode=str(table["mode"]))
         if sec == "plate":
             if "positions_mm" in table:
                 pos = table["positions_mm"]
