@@ -271,7 +271,9 @@ class Scenario:
         """Inverse of :meth:`to_dict`, validated like a TOML scenario.
 
         Every section and every field must be there (a log's writer writes them all), with
-        the right types and finite numbers; keys this version does not know are ignored
+        the right types and finite numbers, except the fields added after logs were first
+        written (:data:`_ADDED_LATER`), which an older log lacks and which then take the value
+        that reproduces the model it ran; keys this version does not know are ignored
         (newer logs). Raises :class:`ScenarioError` naming ``source`` and the key.
         """
         if not isinstance(data, dict):
@@ -289,6 +291,7 @@ class Scenario:
                 continue
             if not isinstance(value, dict):
                 raise ScenarioError(f"{source}: scenario section {f.name!r} is not an object")
+            value = {**_ADDED_LATER.get(f.name, {}), **value}
             missing = [g.name for g in fields(sub) if g.name not in value]
             if missing:
                 raise ScenarioError(f"{source}: scenario section {f.name!r} lacks {', '.join(missing)}")
@@ -442,6 +445,9 @@ class Scenario:
         frames = self.run.duration / self.run.frame_interval + 1
         return frames * (52 * particles + 41 * 2.5 * particles + 1500)
 
+
+#: fields an older log's scenario may lack, with the value that reproduces the model it ran
+_ADDED_LATER: dict[str, dict[str, Any]] = {"probe_e": {"mode": "followed"}, "bond": {"softening": 0.0}}
 
 _SECTIONS = {"box": Box, "pile": Pile, "material": Material, "bond": Bond, "plate": Plate,
              "probe_e": ProbeE, "packing": Packing, "run": Run}

@@ -90,3 +90,15 @@ def test_builtin_scenarios_are_the_files_in_sim_scenarios():
         assert load_scenario(name).name == name
     with pytest.raises(ScenarioError, match="built-ins: " + ", ".join(files)):
         load_scenario("no-such-scenario")
+
+
+def test_a_log_scenario_from_before_probe_mode_and_bond_softening_reads_as_the_model_it_ran():
+    from sim.scenario import Scenario, ScenarioError
+
+    d = load_scenario("paper").to_dict()
+    del d["probe_e"]["mode"], d["bond"]["softening"]
+    s = Scenario.from_dict(d, "old.mcap")
+    assert s.probe_e.mode == "followed" and s.bond.softening == 0.0
+    del d["bond"]["damping"]  # a field every log has written is still required
+    with pytest.raises(ScenarioError, match="'bond' lacks damping"):
+        Scenario.from_dict(d, "old.mcap")
