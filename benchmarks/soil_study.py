@@ -245,16 +245,18 @@ def lever_figures(settings: list[dict], levers: list[str], folder: Path) -> None
         if len(values) < 2:
             continue
         fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
-        for claim in shown:
+        colours = matplotlib.colormaps["tab20"].colors
+        for n, claim in enumerate(shown):
             ys = []
             for v in values:
                 num = sum(s[claim][0] for s in settings if s[lever] == v)
                 den = sum(s[claim][1] for s in settings if s[lever] == v)
                 ys.append(num / den if den else float("nan"))
-            ax.plot(range(len(values)), ys, "o-", label=claim)
+            ax.plot(range(len(values)), ys, "os^vD"[n % 5] + "-", color=colours[n % len(colours)], label=claim)
         ax.set_xticks(range(len(values)), [str(v) for v in values])
         ax.set_xlabel(lever)
         ax.set_ylabel("share of runs / seeds passing")
+        ax.set_title(f"claims against {lever} (calibration packings)", fontsize="small")
         ax.set_ylim(-0.05, 1.05)
         ax.legend(fontsize="x-small", ncols=2, loc="upper left", bbox_to_anchor=(1.0, 1.0))
         for ext in ("png", "svg"):
