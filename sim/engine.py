@@ -47,6 +47,7 @@ import numba
 import numpy as np
 
 from .frame import BondBreak, Contacts, Particles
+from .kernels import layer
 from .kernels import neighbours as nb
 from .kernels import params as P
 from .kernels import step as ks
@@ -127,8 +128,10 @@ class Engine:
         Time of the given state.
     threads : int, optional
         Threads for the parallel kernels; default all of numba's threads when there are at
-        least :data:`PARALLEL_MIN_PARTICLES` grains, else 1 (for a few grains the cost of
-        waking threads every step exceeds the work).
+        least :data:`PARALLEL_MIN_PARTICLES` grains and the threading layer is OpenMP, else 1
+        (for a few grains the cost of waking threads every step exceeds the work, and on
+        numba's other layers a parallel region costs more than it saves:
+        :mod:`sim.kernels.layer`).
 
     Raises
     ------
@@ -176,7 +179,7 @@ class Engine:
         self._vel[self._fixed] = 0.0
         self._omega[self._fixed] = 0.0
         if threads is None:
-            threads = numba.config.NUMBA_NUM_THREADS if n >= PARALLEL_MIN_PARTICLES else 1
+            threads = layer.default_threads(n, PARALLEL_MIN_PARTICLES)
         if not 1 <= int(threads) <= numba.config.NUMBA_NUM_THREADS:
             raise ValueError(f"threads must be in 1..{numba.config.NUMBA_NUM_THREADS}, got {threads}")
         self.threads = int(threads)

@@ -431,17 +431,42 @@ def test_state_round_trip_resumes_bit_identically(base, tmp_path):
     assert all(b1.t <= b2.t for b1, b2 in zip(breaks, breaks[1:]))
 
 
-def test_threads_do_not_change_results(base):
+_ADVANCE_2_THREADS = """
+import sys, numpy as np
+from sim.engine import Engine
+from sim.scenario import Scenario
+import json
+s = Scenario.from_dict(json.loads(open(sys.argv[1]).read()))
+with np.load(sys.argv[2], allow_pickle=False) as z:
+    eng = Engine.from_state(s, dict(z))
+eng.threads = 2
+eng.advance(1000)
+np.savez(sys.argv[3], **eng.state())
+"""
+
+
+def test_threads_do_not_change_results(base, tmp_path):
+    """1 thread here, 2 threads in a child process (numba fixes its thread count at import,
+    and the suite runs with NUMBA_NUM_THREADS=1)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
     s = replace(base, bond=replace(base.bond, strength_scale=0.002))
-    runs = []
-    for threads in (1, 2):
-        eng = small_bonded_pile(s)
-        eng = Engine.from_state(s, eng.state())
-        eng.threads = threads
-        eng.advance(1000)
-        runs.append(eng.state())
-    for k in runs[0]:
-        assert np.array_equal(runs[0][k], runs[1][k]), k
+    start = small_bonded_pile(s).state()
+    np.savez(tmp_path / "start.npz", **start)
+    (tmp_path / "s.json").write_text(json.dumps(s.to_dict()))
+    subprocess.run([sys.executable, "-c", _ADVANCE_2_THREADS, str(tmp_path / "s.json"),
+                    str(tmp_path / "start.npz"), str(tmp_path / "two.npz")], check=True,
+                   env={**os.environ, "NUMBA_NUM_THREADS": "2"})
+    eng = Engine.from_state(s, start)
+    eng.threads = 1
+    eng.advance(1000)
+    one = eng.state()
+    with np.load(tmp_path / "two.npz", allow_pickle=False) as two:
+        for k in one:
+            assert np.array_equal(one[k], two[k]), k
 
 
 def test_bonded_pile_settles_to_rest(base):

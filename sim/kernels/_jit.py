@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import numba
 
-# Threading layer: numba's default (TBB, else OpenMP, else its own "workqueue"), unless the
-# user sets NUMBA_THREADING_LAYER. Measured on 2 cores (bench_sim, paper-size bonded pile):
-# on an idle machine OpenMP ran 11.6e6 particle-steps/s against workqueue's 3.6e6, and a
-# 265-grain quick run took 0.6 s against 6.5 s; but OpenMP's threads spin-wait between the two
-# parallel loops of every step, so on a machine whose cores are oversubscribed (load average 6)
-# it fell to 1.5e6 against workqueue's 6.3e6. Oversubscribed users: NUMBA_THREADING_LAYER=workqueue.
+from . import layer
+
+# The threading layer is chosen in :mod:`sim.kernels.layer` (OpenMP first), before any parallel
+# kernel can run: every kernel module imports this one.
+layer.prefer_openmp()
 
 JIT_FLAGS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 

@@ -1,0 +1,74 @@
+"""The threading layer the engine runs on is the documented one (:mod:`sim.kernels.layer`).
+
+Each case runs in a fresh interpreter: a process starts one threading layer, once, and the
+choice must be made before that.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from sim.kernels import layer
+
+# start the engine's threads on a pile big enough to run in parallel, then report
+_PROBE = """
+import json, os, numba, numpy as np
+from sim.engine import Engine, PARALLEL_MIN_PARTICLES
+from sim.scenario import load_scenario
+s = load_scenario("quick")
+n = PARALLEL_MIN_PARTICLES
+x = np.linspace(s.box.x_min + 0.004, s.box.x_max - 0.004, n)
+e = Engine(s, np.stack([x, np.full(n, s.box.y_floor + 0.01)], axis=1), np.full(n, 1e-4))
+e.advance(2)
+print(json.dumps({"layer": numba.threading_layer(), "threads": e.threads,
+                  "wait": os.environ.get("OMP_WAIT_POLICY"), "num_threads": numba.config.NUMBA_NUM_THREADS}))
+"""
+
+
+def probe(**env) -> dict:
+    clean = {k: v for k, v in os.environ.items()
+             if not k.startswith(("NUMBA_THREADING_LAYER", "OMP_", "GOMP_"))}
+    clean.update({"NUMBA_NUM_THREADS": "2", **env})
+    out = subprocess.run([sys.executable, "-c", _PROBE], env=clean, capture_output=True, text=True,
+                         check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def available_layers() -> list[str]:
+    """The layers numba can load here, in :data:`layer.PRIORITY` order."""
+    code = ("import json\nfrom numba.np.ufunc import parallel as p\nok = []\n"
+            "for name, mod in (('omp', 'omppool'), ('workqueue', 'workqueue'), ('tbb', 'tbbpool')):\n"
+            "    try:\n        __import__('numba.np.ufunc.' + mod); ok.append(name)\n"
+            "    except Exception:\n        pass\nprint(json.dumps(ok))")
+    found = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                      check=True).stdout)
+    return [name for name in layer.PRIORITY if name in found]
+
+
+def test_default_layer_is_the_first_available_of_the_documented_order():
+    got = probe()
+    assert got["layer"] == available_layers()[0]
+    assert got["wait"] == "PASSIVE"
+    # all threads on OpenMP, one on a slower layer
+    assert got["threads"] == (got["num_threads"] if got["layer"] in layer.FAST_LAYERS else 1)
+
+
+def test_openmp_is_chosen_over_tbb_when_both_are_there():
+    if "omp" not in available_layers():
+        pytest.skip("no OpenMP runtime here")
+    assert probe()["layer"] == "omp"
+
+
+def test_a_layer_the_user_names_is_kept_and_runs_on_one_thread():
+    got = probe(NUMBA_THREADING_LAYER="workqueue")
+    assert (got["layer"], got["threads"]) == ("workqueue", 1)
+
+
+def test_the_users_wait_policy_and_layer_order_are_kept():
+    got = probe(OMP_WAIT_POLICY="ACTIVE", NUMBA_THREADING_LAYER_PRIORITY="workqueue omp tbb")
+    assert (got["layer"], got["wait"]) == ("workqueue", "ACTIVE")
