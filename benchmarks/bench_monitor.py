@@ -21,7 +21,15 @@ per-frame times. The test suite's independent
 reference (``monitor.metrics.networkx_metrics``, three all-pairs passes) is timed too, for
 information.
 
-Usage: ``python benchmarks/bench_monitor.py [--json] [--frames N] [--live-frames N] [--pace S]``
+Scale (``--scale``, issue 12): the whole pile of a slope 4x, 16x and 64x the paper's grains
+(:func:`monitor.synthetic.scaled_pile_frame`) as one region: ms per frame of the sampled
+estimator (wall and CPU, median over seeds), and its error against the exact value where the
+exact one is still feasible (4x and 16x: every node searched by the same kernel, which the
+tests check against igraph; 64x with ``--exact-64``, minutes), with the coverage of its stated
+error over the seeds. The paper-size exact path (igraph) is timed at 4x for comparison.
+
+Usage: ``python benchmarks/bench_monitor.py [--json] [--frames N] [--live-frames N] [--pace S]
+[--scale [--factors 4,16,64] [--seeds N] [--sources K] [--exact-64]]``
 """
 
 from __future__ import annotations
@@ -136,6 +144,60 @@ def speed(n_frames: int, nx_frames: int) -> dict:
     return out
 
 
+def scale(factors: list[int], seeds: int, sources: int | None, exact_64: bool, threads: int = 1) -> dict:
+    """Sampled shortest paths on big synthetic piles: ms per frame and error against exact."""
+    import igraph as ig
+
+    from monitor import sampled as S
+    from monitor.metrics import graph_metrics
+    from monitor.synthetic import scaled_pile_frame
+    from sim.scenario import load_scenario
+
+    k = sources if sources is not None else S.DEFAULT_SOURCES
+    s = load_scenario("paper")
+    out = {"sources": k, "threads": threads, "rows": []}
+    for f in factors:
+        fr = scaled_pile_frame(s, f, seed=0)
+        n = len(fr.particles)
+        e = np.column_stack((fr.contacts.i, fr.contacts.j)).astype(np.int64)
+        xy = np.column_stack((fr.particles.x, fr.particles.y))
+        S.sampled_metrics(n, e, k, 0, xy)  # compiled (cached) and warm
+        row = {"factor": f, "grains": n, "links": int(len(e)), "load_average_1min": round(os.getloadavg()[0], 2)}
+        wall, cpu, res = [], [], []
+        for seed in range(seeds):
+            t0, c0 = time.perf_counter(), time.process_time()
+            r = S.sampled_metrics(n, e, k, seed, xy, threads)
+            wall.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
+            res.append(r)
+        row["sampled_ms_per_frame"] = round(1e3 * float(np.median(wall)), 2)
+        row["sampled_cpu_ms_per_frame"] = round(1e3 * float(np.median(cpu)), 2)
+        row["searches"] = res[0].sources
+        row["stated_error_avg_shortest_path"] = round(float(np.mean([r.errors["avg_shortest_path"] for r in res])), 5)
+        row["stated_error_efficiency"] = round(float(np.mean([r.errors["efficiency"] for r in res])), 5)
+        if f <= 16 or exact_64:
+            ptr, idx, _ = S.csr(n, np.ascontiguousarray(e[:, 0]), np.ascontiguousarray(e[:, 1]))
+            _, sizes = S.components(ptr, idx)
+            c0 = time.process_time()
+            sd, si = S.bfs_sums(ptr, idx, np.arange(n, dtype=np.int64), os.cpu_count())
+            row["exact_cpu_s_all_sources"] = round(time.process_time() - c0, 2)
+            exact_l = float(sd.sum()) / float(np.sum(sizes * (sizes - 1.0)))
+            exact_e = float(si.sum()) / (n * (n - 1.0))
+            row["exact_avg_shortest_path"] = exact_l
+            for name, ex in (("avg_shortest_path", exact_l), ("efficiency", exact_e)):
+                err = np.array([getattr(r.metrics, name) / ex - 1 for r in res])
+                stated = np.array([r.errors[name] for r in res])
+                row[f"error_rms_{name}"] = round(float(np.sqrt(np.mean(err**2))), 5)
+                row[f"error_max_{name}"] = round(float(np.abs(err).max()), 5)
+                row[f"stated_error_covers_{name}"] = round(float(np.mean(np.abs(err) <= stated)), 3)
+        if f == 4:
+            t0 = time.perf_counter()
+            graph_metrics(ig.Graph(n=n, edges=e.tolist()))
+            row["exact_igraph_ms_per_frame"] = round(1e3 * (time.perf_counter() - t0), 1)
+        out["rows"].append(row)
+    return out
+
+
 def latency(frames: int, crack: int, pace: float) -> dict:
     root = Path(__file__).resolve().parents[1]
     with tempfile.TemporaryDirectory() as tmp:
@@ -231,7 +293,19 @@ def main() -> None:
     ap.add_argument("--live-frames", type=int, default=200)
     ap.add_argument("--pace", type=float, default=0.05, help="writer's wall seconds per frame")
     ap.add_argument("--no-false-alarms", action="store_true", help="skip the detector noise runs")
+    ap.add_argument("--scale", action="store_true", help="only the big-slope figures (sampled shortest paths)")
+    ap.add_argument("--factors", default="4,16,64")
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--sources", type=int, default=None)
+    ap.add_argument("--exact-64", action="store_true", help="also the exact value at 64x (minutes)")
+    ap.add_argument("--threads", type=int, default=1, help="--scale: threads for the sampled searches")
     args = ap.parse_args()
+    if args.scale:
+        result = scale([int(f) for f in args.factors.split(",")], args.seeds, args.sources, args.exact_64,
+                       args.threads)
+        result["cpu_count"] = os.cpu_count()
+        print(json.dumps(result) if args.json else "\n".join(json.dumps(r) for r in result["rows"]))
+        return
     result = speed(args.frames, args.nx_frames)
     result.update(latency(args.live_frames, args.live_frames * 2 // 3, args.pace))
     if not args.no_false_alarms:

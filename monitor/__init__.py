@@ -1,6 +1,7 @@
 """slopewatch.monitor: force-chain networks, per-region metrics, detectors and the online loop.
 
-The monitor reads frames only through :mod:`sim.log`; it never imports numba. Public names
+The monitor reads frames only through :mod:`sim.log`; it imports numba only for regions bigger
+than :data:`monitor.metrics.EXACT_MAX_NODES` grains (:mod:`monitor.sampled`). Public names
 are re-exported here and imported on first use (PEP 562), so ``slopewatch monitor --help``
 does not pay for igraph.
 """
@@ -15,7 +16,8 @@ _EXPORTS = {
     "Region": "regions", "RegionLayout": "regions", "RegionError": "regions",
     "Membership": "regions", "default_regions": "regions", "load_regions": "regions",
     "NetworkMetrics": "metrics", "METRIC_NAMES": "metrics", "graph_metrics": "metrics",
-    "networkx_metrics": "metrics",
+    "networkx_metrics": "metrics", "region_metrics": "metrics", "EXACT_MAX_NODES": "metrics",
+    "sampled_metrics": "sampled", "SampledMetrics": "sampled", "SampledPathsWarning": "online",
     "Alarm": "detectors", "Detector": "detectors", "JumpDetector": "detectors", "DETECTORS": "detectors",
     "Monitor": "online", "MonitorError": "online", "MetricsEvent": "online", "AlarmEvent": "online",
     "LagEvent": "online", "Summary": "online", "LagMeter": "online", "run": "online",

@@ -20,7 +20,11 @@ Conventions (fixed; ``docs/monitor.md`` says why):
   the network splits.
 
 All path-based numbers come from one breadth-first pass per component (igraph's path-length
-histogram), so the whole set costs about one ``average_path_length`` call.
+histogram), so the whole set costs about one ``average_path_length`` call: about N E, 63 ms
+for the paper's 1637 grains. Above :data:`EXACT_MAX_NODES` grains :func:`region_metrics`
+estimates the shortest-path numbers from a few seeded breadth-first searches instead
+(:mod:`monitor.sampled`, with stated errors); every region of the paper's pile is below it, so
+the paper's validation is computed exactly.
 
 Examples
 --------
@@ -62,6 +66,11 @@ class NetworkMetrics:
     def to_dict(self) -> dict[str, float | int]:
         return asdict(self)
 
+
+#: Regions of more grains than this get sampled shortest paths (:mod:`monitor.sampled`): above
+#: the paper's whole pile (1637 grains) with room for a polydisperse pile of the paper's size;
+#: exact here costs ~150 ms a frame, sampled ~3 ms.
+EXACT_MAX_NODES = 2500
 
 #: Metric names a detector can watch.
 METRIC_NAMES = ("avg_degree", "clustering", "avg_shortest_path", "components",
@@ -135,6 +144,38 @@ def graph_metrics(graph: ig.Graph) -> NetworkMetrics:
         largest_component_avg_shortest_path=_mean_distance(giant_hist),
         efficiency=efficiency,
     )
+
+
+def region_metrics(n: int, edges: np.ndarray, coordinates: np.ndarray | None = None, *,
+                   exact_max_nodes: int = EXACT_MAX_NODES, sources: int | None = None,
+                   seed: int = 0) -> tuple[NetworkMetrics, "SampledMetrics | None"]:
+    """A region's metrics, exact up to ``exact_max_nodes`` grains, else sampled.
+
+    Parameters
+    ----------
+    n : int
+        Grains of the region (nodes 0 .. n-1).
+    edges : (E, 2) int array
+        Links between them.
+    coordinates : (n, 2) float array, optional, m
+        Grain positions: the sampled estimator's strata and fit use them.
+    exact_max_nodes, sources, seed
+        The size above which to sample, the searches to sample with (default
+        :data:`monitor.sampled.DEFAULT_SOURCES`) and their seed.
+
+    Returns
+    -------
+    (NetworkMetrics, SampledMetrics or None)
+        The metrics, and the sampled estimate with its stated errors (None when exact).
+    """
+    if n <= exact_max_nodes:
+        e = np.asarray(edges).reshape(-1, 2)
+        return graph_metrics(ig.Graph(n=n, edges=e.tolist())), None
+    from . import sampled  # numba: only for big regions
+
+    est = sampled.sampled_metrics(n, edges, sources if sources is not None else sampled.DEFAULT_SOURCES,
+                                  seed, coordinates)
+    return est.metrics, est
 
 
 def networkx_metrics(n: int, edges) -> NetworkMetrics:

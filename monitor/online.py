@@ -31,24 +31,28 @@ import json
 import math
 import sys
 import time
+import warnings
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
 from typing import IO, Any, Protocol, TextIO
 
-import igraph as ig
 import numpy as np
 
 from sim.frame import BondBreak, BondCount, Frame, ProbeSample, RunEnd
 from sim.scenario import Scenario
 
 from .detectors import Alarm, Detector, JumpDetector
-from .metrics import METRIC_NAMES, NetworkMetrics, graph_metrics
+from .metrics import EXACT_MAX_NODES, METRIC_NAMES, NetworkMetrics, region_metrics
 from .network import DEFAULT_EDGE_RULE, EdgeRule, make_edge_rule
 from .regions import Membership, RegionLayout, default_regions
 
 
 class MonitorError(ValueError):
     """The record stream or a monitor setting is invalid (one line saying which)."""
+
+
+class SampledPathsWarning(UserWarning):
+    """A region is big enough that its shortest paths are sampled, not exact (said once)."""
 
 
 # --- events --------------------------------------------------------------------------------
@@ -152,6 +156,7 @@ class _RegionState:
     keys: np.ndarray | None = None
     members: np.ndarray | None = None
     metrics: NetworkMetrics | None = None
+    announced: bool = False
 
 
 class Monitor:
@@ -171,13 +176,23 @@ class Monitor:
         The first entry is the summary's alarm.
     detector_factory : callable returning a Detector
         Called once per watched series; default :class:`JumpDetector` with its defaults.
+    exact_max_nodes : int
+        Regions of more grains get sampled shortest paths (:func:`monitor.metrics.region_metrics`);
+        the choice is announced once per region as a :class:`SampledPathsWarning`.
+    path_sources : int, optional
+        Breadth-first searches per sampled region and frame (seed 0 every frame, so the same
+        frames give the same numbers and the sampling error moves slowly from frame to frame
+        instead of flickering).
     """
 
     def __init__(self, scenario: Scenario, edge_rule: str | EdgeRule = DEFAULT_EDGE_RULE,
                  regions: RegionLayout | None = None, membership: str = "initial",
                  watch: Iterable[tuple[str, str]] | None = None,
-                 detector_factory: Callable[[], Detector] = JumpDetector):
+                 detector_factory: Callable[[], Detector] = JumpDetector,
+                 exact_max_nodes: int = EXACT_MAX_NODES, path_sources: int | None = None):
         self.scenario = scenario
+        self.exact_max_nodes = int(exact_max_nodes)
+        self.path_sources = path_sources
         self.edge_rule = make_edge_rule(edge_rule) if isinstance(edge_rule, str) else edge_rule
         self.layout = regions if regions is not None else default_regions(scenario)
         self.membership = Membership(self.layout, membership)
@@ -249,7 +264,18 @@ class Monitor:
             local = np.full(mask.shape[0], -1, dtype=np.int64)
             local[members] = np.arange(len(members))
             edges = np.column_stack((local[ei[inside]], local[ej[inside]]))
-            state.metrics = graph_metrics(ig.Graph(n=len(members), edges=edges.tolist()))
+            xy = None
+            if len(members) > self.exact_max_nodes:
+                xy = np.column_stack((frame.particles.x[members], frame.particles.y[members]))
+            state.metrics, sampled = region_metrics(len(members), edges, xy, exact_max_nodes=self.exact_max_nodes,
+                                                    sources=self.path_sources)
+            if sampled is not None and not state.announced:
+                state.announced = True
+                warnings.warn(f"region {state.name}: {len(members)} grains > {self.exact_max_nodes}: shortest "
+                              f"paths sampled from {sampled.sources} seeded breadth-first searches per frame "
+                              f"(stated error of avg_shortest_path {sampled.errors['avg_shortest_path']:.2%}, "
+                              f"efficiency {sampled.errors['efficiency']:.2%}; monitor.sampled)",
+                              SampledPathsWarning, stacklevel=2)
             state.keys, state.members = rkeys, members
         return MetricsEvent(frame.t, frame.index, state.name, state.metrics, not unchanged)
 

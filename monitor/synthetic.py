@@ -101,6 +101,85 @@ def hex_pile_frame(scenario: Scenario, n_particles: int = 1637, contacts: int = 
     return _frame(xy, pairs[keep], rng, scenario.pile.particle_diameter / 2, index, t)
 
 
+def scaled_pile_frame(scenario: Scenario, factor: float, seed: int = 0, index: int = 0,
+                      t: float = 0.0) -> Frame:
+    """A synthetic frame of a slope ``factor`` times the paper pile's grains: the scenario's box
+    and pile outline scaled by ``sqrt(factor)`` both ways, the same grain size, about
+    ``factor * 1637`` lattice sites and ``factor * 3487`` loaded pairs (the same 2.13 per
+    grain as :func:`hex_pile_frame`). Vectorised, for 10^5 grains and more.
+    """
+    from dataclasses import replace
+
+    k = math.sqrt(factor)
+    box = replace(scenario.box, width=scenario.box.width * k, height=scenario.box.height * k)
+    crest = box.x_min + (scenario.pile.crest_x - scenario.box.x_min) * k
+    big = replace(scenario, box=box, pile=replace(scenario.pile, height=scenario.pile.height * k,
+                                                  crest_x=crest))
+    n_target = int(round(1637 * factor))
+    spacing = scenario.pile.particle_diameter * math.sqrt(len(_lattice_fast(big, scenario.pile.particle_diameter)[0])
+                                                         / n_target)
+    for _ in range(50):
+        xy, row, col = _lattice_fast(big, spacing)
+        if len(xy) >= n_target:
+            break
+        spacing *= 0.998
+    order = np.lexsort((xy[:, 0], xy[:, 1]))[:n_target]
+    order.sort()
+    xy, row, col = xy[order], row[order], col[order]
+    pairs = _hex_pairs(row, col)
+    rng = np.random.default_rng(seed)
+    keep = np.sort(rng.choice(len(pairs), size=min(int(round(3487 * factor)), len(pairs)), replace=False))
+    return _frame(xy, pairs[keep], rng, scenario.pile.particle_diameter / 2, index, t)
+
+
+def _lattice_fast(scenario: Scenario, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hex lattice sites inside the pile outline (row by row), with their row and column."""
+    box, r = scenario.box, spacing / 2
+    row_h = spacing * math.sqrt(3) / 2
+    tan = math.tan(math.radians(scenario.pile.slope_angle_deg))
+    rows = int(math.floor((scenario.pile_top_y - r - box.y_floor - r) / row_h + 1e-9)) + 1
+    xs, ys, rs, cs = [], [], [], []
+    for row in range(rows):
+        y = box.y_floor + r + row * row_h
+        x0 = box.x_min + r + (r if row % 2 else 0.0)
+        cols = np.arange(int(math.floor((box.x_max - r - x0) / spacing + 1e-9)) + 1)
+        x = x0 + cols * spacing
+        surface = np.maximum(box.y_floor, scenario.pile_top_y - np.maximum(x - scenario.pile.crest_x, 0.0) * tan)
+        inside = y <= surface - r + 1e-12
+        xs.append(x[inside])
+        ys.append(np.full(int(inside.sum()), y))
+        rs.append(np.full(int(inside.sum()), row))
+        cs.append(cols[inside])
+    xy = np.column_stack((np.concatenate(xs), np.concatenate(ys)))
+    return xy, np.concatenate(rs).astype(np.int64), np.concatenate(cs).astype(np.int64)
+
+
+def _hex_pairs(row: np.ndarray, col: np.ndarray) -> np.ndarray:
+    """Nearest-neighbour pairs ``i < j`` of hex lattice sites given by row and column (odd rows
+    shifted half a spacing right), ``(M, 2)`` int64, sorted."""
+    key = row * (int(col.max()) + 2) + col
+    stride = int(col.max()) + 2
+    order = np.argsort(key)
+    skey = key[order]
+    out = []
+    odd = row % 2
+    for dr, dc in ((0, 1), (1, None), (1, "next")):
+        if dc is None:
+            c2 = col - (1 - odd)     # upper-left neighbour
+        elif dc == "next":
+            c2 = col + odd           # upper-right neighbour
+        else:
+            c2 = col + dc
+        want = (row + dr) * stride + c2
+        pos = np.clip(np.searchsorted(skey, want), 0, len(skey) - 1)
+        hit = (skey[pos] == want) & (c2 >= 0)
+        i = np.flatnonzero(hit)
+        j = order[pos[hit]]
+        out.append(np.column_stack((np.minimum(i, j), np.maximum(i, j))))
+    pairs = np.concatenate(out)
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
 def _frame(xy, pairs, rng, radius, index, t) -> Frame:
     n, m = len(xy), len(pairs)
     fn_c = rng.exponential(1.0, m)
