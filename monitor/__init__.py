@@ -19,9 +19,10 @@ _EXPORTS = {
     "networkx_metrics": "metrics", "region_metrics": "metrics", "EXACT_MAX_NODES": "metrics",
     "sampled_metrics": "sampled", "SampledMetrics": "sampled", "SampledPathsWarning": "online",
     "Alarm": "detectors", "Detector": "detectors", "JumpDetector": "detectors", "DETECTORS": "detectors",
+    "make_detector": "detectors", "DEFAULT_DETECTOR": "detectors",
     "Monitor": "online", "MonitorError": "online", "MetricsEvent": "online", "AlarmEvent": "online",
     "LagEvent": "online", "Summary": "online", "LagMeter": "online", "run": "online",
-    "open_records": "online", "TextSink": "online", "JsonLinesSink": "online",
+    "TextSink": "online", "JsonLinesSink": "online",
     "ParquetSink": "online", "McapSink": "online", "metrics_table": "online",
 }
 

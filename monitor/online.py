@@ -26,7 +26,6 @@ Examples
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import sys
@@ -34,14 +33,14 @@ import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
-from typing import IO, Any, Protocol, TextIO
+from typing import Any, Protocol, TextIO
 
 import numpy as np
 
 from sim.frame import BondBreak, BondCount, Frame, ProbeSample, RunEnd
 from sim.scenario import Scenario
 
-from .detectors import Alarm, Detector, JumpDetector
+from .detectors import DEFAULT_DETECTOR, DETECTORS, Alarm, Detector
 from .metrics import EXACT_MAX_NODES, METRIC_NAMES, NetworkMetrics, region_metrics
 from .network import DEFAULT_EDGE_RULE, EdgeRule, make_edge_rule
 from .regions import Membership, RegionLayout, default_regions
@@ -174,8 +173,9 @@ class Monitor:
     watch : sequence of (region, metric), optional
         What the detectors watch; default the layout's alarm region's ``avg_shortest_path``.
         The first entry is the summary's alarm.
-    detector_factory : callable returning a Detector
-        Called once per watched series; default :class:`JumpDetector` with its defaults.
+    detector_factory : str or callable returning a Detector
+        A registered detector name (:data:`monitor.detectors.DETECTORS`, default ``"jump"``:
+        :class:`JumpDetector` with its defaults) or a callable, called once per watched series.
     exact_max_nodes : int
         Regions of more grains get sampled shortest paths (:func:`monitor.metrics.region_metrics`);
         the choice is announced once per region as a :class:`SampledPathsWarning`.
@@ -188,11 +188,15 @@ class Monitor:
     def __init__(self, scenario: Scenario, edge_rule: str | EdgeRule = DEFAULT_EDGE_RULE,
                  regions: RegionLayout | None = None, membership: str = "initial",
                  watch: Iterable[tuple[str, str]] | None = None,
-                 detector_factory: Callable[[], Detector] = JumpDetector,
+                 detector_factory: str | Callable[[], Detector] = DEFAULT_DETECTOR,
                  exact_max_nodes: int = EXACT_MAX_NODES, path_sources: int | None = None):
         self.scenario = scenario
         self.exact_max_nodes = int(exact_max_nodes)
         self.path_sources = path_sources
+        if isinstance(detector_factory, str):
+            if detector_factory not in DETECTORS:
+                raise MonitorError(f"detector {detector_factory!r} is not one of {', '.join(DETECTORS)}")
+            detector_factory = DETECTORS[detector_factory]
         self.edge_rule = make_edge_rule(edge_rule) if isinstance(edge_rule, str) else edge_rule
         self.layout = regions if regions is not None else default_regions(scenario)
         self.membership = Membership(self.layout, membership)
@@ -228,16 +232,16 @@ class Monitor:
         return tuple(self._alarms)
 
     def process(self, record) -> list[Event]:
-        """Consume one record; return the events it caused (see :meth:`events`)."""
-        return list(self.events(record))
-
-    def events(self, record) -> Iterator[Event]:
-        """Consume one record and yield its events as they are computed.
+        """Consume one record; return the events it caused.
 
         For a frame: the metrics of the watched region(s) first, then any alarm, then the
-        metrics of the other regions in layout order -- so a live sink can print an alarm
-        before the rest of the frame's regions are computed (that is the alarm latency).
+        metrics of the other regions in layout order. :func:`run` hands the events to its
+        sinks one by one as they are computed, so a live sink prints an alarm before the rest
+        of the frame's regions are computed (that is the alarm latency).
         """
+        return list(self._events(record))
+
+    def _events(self, record) -> Iterator[Event]:
         if isinstance(record, Frame):
             yield from self._frame(record)
             return
@@ -569,7 +573,7 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
             if lag is not None and isinstance(record, Frame):
                 now = time.monotonic()
                 lag.arrived(record, now - fetch, now)
-            for event in monitor.events(record):
+            for event in monitor._events(record):  # streamed: see Monitor.process
                 for sink in sinks:
                     sink.write(event)
             if lag is not None and isinstance(record, Frame):
@@ -585,36 +589,3 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
         for sink in sinks:
             sink.close()
 
-
-def open_records(source: str, follow: bool = False, stdin: IO[bytes] | None = None,
-                 stall_timeout: float | None = None, wait_timeout: float | None = None):
-    """Records of a log through :mod:`sim.log` and its scenario.
-
-    Parameters
-    ----------
-    source : str
-        Path of the log, or ``"-"`` for a stream on ``stdin``.
-    follow : bool
-        Follow a log still being written (ends on its end marker or when the writer is gone).
-
-    Returns
-    -------
-    (records, scenario)
-        An iterator of records and the :class:`Scenario` (the default one when the log has
-        no record at all, so there is nothing to monitor).
-    """
-    from sim.log import follow_log, open_log, read_stream
-
-    if source == "-":
-        reader = read_stream(stdin if stdin is not None else sys.stdin.buffer)
-    elif follow:
-        reader = follow_log(source, stall_timeout=stall_timeout, wait_timeout=wait_timeout)
-    else:
-        log = open_log(source)
-        return log.records(), Scenario.from_dict(log.scenario)
-    # followers and streams know the scenario once the first record is out
-    first = next(reader, None)
-    if first is None:
-        scenario = Scenario.from_dict(getattr(reader, "scenario", {}) or {})
-        return iter(()), scenario
-    return itertools.chain([first], reader), Scenario.from_dict(reader.scenario)
