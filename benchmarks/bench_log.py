@@ -4,7 +4,13 @@ Synthetic frames the size of the paper's pile: 1637 grains on a jittered triangu
 (ids in order, one radius, small velocities) and ~4000 contacts (neighbour pairs, random
 forces, most bonded), so compression sees data shaped like the simulator's.
 
-    python benchmarks/bench_log.py [--frames 200] [--latency-frames 1000] [--json]
+    python benchmarks/bench_log.py [--frames 200] [--latency-frames 1000] [--json] [--real LOG]
+
+Format options (issue 12): bytes per frame, encode and decode cost of version 1 (float64) and
+of the steps to version 2 -- float32, dropping what can be rebuilt (ids 0..n-1, ``fn_contact``
+= fn - fn_bond), contact indices as differences, float32 byte planes, lz4/zstd buffer
+compression -- measured on the same frames in one run. ``--real LOG`` takes the frames of a
+log the simulator wrote instead of the synthetic ones (real forces compress differently).
 
 Follow latency: a writer process writes one frame every ``--interval`` s and records
 ``time.monotonic()`` (system-wide on Linux) just before ``write_frame`` and just after it
@@ -78,6 +84,67 @@ def bench_codec(frames: list[Frame]) -> dict[str, float]:
             "arrow_message_bytes": len(blobs[0])}
 
 
+def _ipc(cols: dict, compression: str | None):
+    import pyarrow as pa
+
+    arrays = [pa.ListArray.from_arrays(pa.array([0, len(v)], pa.int32()), pa.array(v)) for v in cols.values()]
+    batch = pa.RecordBatch.from_arrays(arrays, names=list(cols))
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, batch.schema, options=pa.ipc.IpcWriteOptions(compression=compression)) as w:
+        w.write_batch(batch)
+    return sink.getvalue()
+
+
+def _step_columns(f: Frame, drop: bool, delta: bool) -> dict:
+    """The intermediate layouts on the way to version 2 (float32, columns as plain arrays)."""
+    p, c = f.particles, f.contacts
+    cols = {"index": np.array([f.index]), "t": np.array([f.t])}
+    if not drop:
+        cols["p_id"] = p.id
+    for k in ("x", "y", "vx", "vy", "omega", "radius"):
+        cols["p_" + k] = getattr(p, k).astype(np.float32)
+    ci = c.i.astype(np.int32)
+    cols["c_i"] = np.diff(ci, prepend=np.int32(0)).astype(np.int32) if delta else ci
+    cols["c_j"] = (c.j - c.i).astype(np.int32) if delta else c.j
+    cols["c_fn"] = c.fn.astype(np.float32)
+    if not drop:
+        cols["c_fn_contact"] = c.fn_contact.astype(np.float32)
+    cols["c_fn_bond"] = c.fn_bond.astype(np.float32)
+    cols["c_ft"] = c.ft.astype(np.float32)
+    cols["c_bonded"] = c.bonded
+    return cols
+
+
+def bench_options(frames: list[Frame]) -> list[dict]:
+    """Bytes per frame, encode ms and decode ms (median) of each format option, same frames."""
+    import pyarrow as pa
+
+    options = {
+        "v1: float64, every column": lambda f: encode_frame(f, 1),
+        "float32": lambda f: _ipc(_step_columns(f, False, False), None),
+        "float32, rebuilt columns dropped": lambda f: _ipc(_step_columns(f, True, False), None),
+        "  + contact indices as differences": lambda f: _ipc(_step_columns(f, True, True), None),
+        "  + lz4": lambda f: _ipc(_step_columns(f, True, True), "lz4"),
+        "  + zstd": lambda f: _ipc(_step_columns(f, True, True), "zstd"),
+        "v2 = + float32 byte planes, none": lambda f: encode_frame(f, 2, "none"),
+        "v2 = + float32 byte planes, lz4 (default)": lambda f: encode_frame(f, 2, "lz4"),
+        "v2 = + float32 byte planes, zstd": lambda f: encode_frame(f, 2, "zstd"),
+    }
+    rows = []
+    for name, enc in options.items():
+        blobs = [enc(f) for f in frames]
+        full = name.startswith("v")  # our decoder; the steps only unpack the Arrow stream
+        dec = (lambda b: decode_frame(b, "bench")) if full else (lambda b: pa.ipc.open_stream(b).read_next_batch())
+        rows.append({"option": name, "bytes_per_frame": float(np.mean([b.size for b in blobs])),
+                     "encode_ms": _per_call(lambda: enc(frames[-1]), min(len(frames), 50)) * 1e3,
+                     "decode_ms": _per_call(lambda: dec(blobs[-1]), min(len(frames), 50)) * 1e3,
+                     "decode": "decode_frame" if full else "arrow only"})
+    base = rows[0]["bytes_per_frame"]
+    for r in rows:
+        r["v1_over_this"] = base / r["bytes_per_frame"]
+    return rows
+
+
 def bench_file(frames: list[Frame], folder: Path, compression: str) -> dict[str, float]:
     path = folder / f"bench-{compression}.mcap"
     times = []
@@ -105,10 +172,10 @@ def bench_file(frames: list[Frame], folder: Path, compression: str) -> dict[str,
             f"{compression}_bytes_per_frame": (size - 0) / len(frames)}
 
 
-def _writer(path: str, n: int, interval: float, times_path: str) -> None:
+def _writer(path: str, n: int, interval: float, times_path: str, version: int = 2) -> None:
     frames = [synthetic_frame(k % 10) for k in range(10)]
     stamps = np.zeros((n, 2))
-    with LogWriter(path, {"name": "bench"}, "bench") as w:
+    with LogWriter(path, {"name": "bench"}, "bench", frame_version=version) as w:
         next_at = time.monotonic()
         for k in range(n):
             f = frames[k % 10]
@@ -121,10 +188,10 @@ def _writer(path: str, n: int, interval: float, times_path: str) -> None:
     np.save(times_path, stamps)
 
 
-def bench_follow(folder: Path, n: int, interval: float) -> dict[str, float]:
-    path, stamps_path = folder / "follow.mcap", folder / "stamps.npy"
+def bench_follow(folder: Path, n: int, interval: float, version: int = 2) -> dict[str, float]:
+    path, stamps_path = folder / f"follow-v{version}.mcap", folder / f"stamps-v{version}.npy"
     proc = subprocess.Popen([sys.executable, __file__, "--writer", str(path), str(n), str(interval),
-                             str(stamps_path)])
+                             str(stamps_path), str(version)])
     seen = np.full(n, np.nan)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -136,12 +203,13 @@ def bench_follow(folder: Path, n: int, interval: float) -> dict[str, float]:
     stamps = np.load(stamps_path)
     after_flush = (seen - stamps[:, 1]) * 1e3
     from_write = (seen - stamps[:, 0]) * 1e3
-    return {"follow_frames": int(np.isfinite(seen).sum()),
-            "follow_latency_ms_median": float(np.median(after_flush)),
-            "follow_latency_ms_p99": float(np.percentile(after_flush, 99)),
-            "follow_latency_from_write_call_ms_median": float(np.median(from_write)),
-            "follow_latency_from_write_call_ms_p99": float(np.percentile(from_write, 99)),
-            "writer_write_frame_ms_median": float(np.median((stamps[:, 1] - stamps[:, 0]) * 1e3))}
+    v = "" if version == 2 else f"v{version}_"
+    return {f"{v}follow_frames": int(np.isfinite(seen).sum()),
+            f"{v}follow_latency_ms_median": float(np.median(after_flush)),
+            f"{v}follow_latency_ms_p99": float(np.percentile(after_flush, 99)),
+            f"{v}follow_latency_from_write_call_ms_median": float(np.median(from_write)),
+            f"{v}follow_latency_from_write_call_ms_p99": float(np.percentile(from_write, 99)),
+            f"{v}writer_write_frame_ms_median": float(np.median((stamps[:, 1] - stamps[:, 0]) * 1e3))}
 
 
 def main() -> None:
@@ -150,16 +218,35 @@ def main() -> None:
     ap.add_argument("--latency-frames", type=int, default=1000)
     ap.add_argument("--interval", type=float, default=0.005, help="s between frames in the follow test")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--real", default=None, help="take the frames of this log (format options only)")
     args = ap.parse_args()
+    if args.real:
+        with open_log(args.real) as log:
+            frames = list(log.frames())[: args.frames]
+        rows = bench_options(frames)
+        out = {"log": args.real, "frames": len(frames), "particles": len(frames[0].particles),
+               "contacts_mean": float(np.mean([len(f.contacts) for f in frames])),
+               "load_average_1min": os.getloadavg()[0], "options": rows}
+        if args.json:
+            print(json.dumps(out))
+        else:
+            print(f"{args.real}: {len(frames)} frames, {out['particles']} grains, {out['contacts_mean']:.0f} contacts; load {out['load_average_1min']:.2f}")
+            for r in rows:
+                print(f"  {r['option']:44s} {r['bytes_per_frame'] / 1e3:8.1f} kB  x{r['v1_over_this']:4.2f}  "
+                      f"encode {r['encode_ms']:6.3f} ms  decode {r['decode_ms']:6.3f} ms ({r['decode']})")
+        return
     frames = [synthetic_frame(k) for k in range(args.frames)]
-    result: dict[str, float] = {"particles": N_PARTICLES, "contacts": N_CONTACTS}
+    result: dict[str, float] = {"particles": N_PARTICLES, "contacts": N_CONTACTS,
+                                "load_average_1min": os.getloadavg()[0]}
     result.update(bench_codec(frames))
+    result["options"] = bench_options(frames)
     with tempfile.TemporaryDirectory() as tmp:
         for compression in ("none", "lz4"):
             result.update(bench_file(frames, Path(tmp), compression))
         result["lz4_over_none_bytes"] = result["lz4_bytes_per_frame"] / result["none_bytes_per_frame"]
         result["lz4_over_none_write"] = result["lz4_write_frame_ms"] / result["none_write_frame_ms"]
-        result.update(bench_follow(Path(tmp), args.latency_frames, args.interval))
+        result.update(bench_follow(Path(tmp), args.latency_frames, args.interval, 2))
+        result.update(bench_follow(Path(tmp), args.latency_frames, args.interval, 1))
     result["cpus"] = os.cpu_count() or 0
     if args.json:
         print(json.dumps(result))
@@ -172,15 +259,20 @@ def main() -> None:
               f"read {result[f'{c}_read_frame_ms']:.3f} ms/frame, {result[f'{c}_bytes_per_frame'] / 1e3:.1f} kB/frame, "
               f"probe sample {result[f'{c}_write_probe_ms']:.3f} ms, frame_at {result[f'{c}_frame_at_ms']:.3f} ms")
     print(f"  lz4/none: bytes {result['lz4_over_none_bytes']:.2f}, write time {result['lz4_over_none_write']:.2f}")
+    for r in result["options"]:
+        print(f"  {r['option']:44s} {r['bytes_per_frame'] / 1e3:8.1f} kB  x{r['v1_over_this']:4.2f}  "
+              f"encode {r['encode_ms']:6.3f} ms  decode {r['decode_ms']:6.3f} ms ({r['decode']})")
     print(f"follow ({result['follow_frames']} frames, one every {args.interval * 1e3:g} ms, two processes):")
     print(f"  flush -> yield      median {result['follow_latency_ms_median']:.2f} ms, "
           f"p99 {result['follow_latency_ms_p99']:.2f} ms")
     print(f"  write call -> yield median {result['follow_latency_from_write_call_ms_median']:.2f} ms, "
           f"p99 {result['follow_latency_from_write_call_ms_p99']:.2f} ms")
+    print(f"  version 1 frames: flush -> yield median {result['v1_follow_latency_ms_median']:.2f} ms, "
+          f"p99 {result['v1_follow_latency_ms_p99']:.2f} ms; load {result['load_average_1min']:.2f}")
 
 
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "--writer":
-        _writer(sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), sys.argv[5])
+        _writer(sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), sys.argv[5], int(sys.argv[6]))
     else:
         main()

@@ -14,7 +14,10 @@ import os
 from pathlib import Path
 
 #: Version of the frame-log format (see :mod:`sim.log`). Bump on incompatible changes.
-LOG_FORMAT_VERSION = "1"
+#: 2: compact frames (float32 byte planes, rebuilt columns, lz4); docs/log-format.md.
+LOG_FORMAT_VERSION = "2"
+#: Format versions the readers accept (a version-1 log reads as before).
+READABLE_LOG_FORMATS = ("1", "2")
 
 
 

@@ -82,9 +82,24 @@ def write_log(target, records, finish: bool = True, compression: str = "none") -
     return None
 
 
-def assert_records_equal(got: list, want: list) -> None:
-    """Records equal field by field (arrays exactly, dtype included; NaN == NaN)."""
+def as_v2(frame: Frame) -> Frame:
+    """What a version-2 log gives back for ``frame``: every float rounded to float32 (and read
+    as float64), ``fn_contact`` rebuilt as ``fn - fn_bond`` from the rounded values."""
+    f32 = lambda a: np.asarray(a, np.float64).astype(np.float32).astype(np.float64)
+    p, c = frame.particles, frame.contacts
+    particles = Particles.from_arrays(id=p.id, x=f32(p.x), y=f32(p.y), vx=f32(p.vx), vy=f32(p.vy),
+                                      omega=f32(p.omega), radius=f32(p.radius))
+    contacts = Contacts.from_arrays(i=c.i, j=c.j, fn=f32(c.fn), fn_contact=f32(c.fn) - f32(c.fn_bond),
+                                    fn_bond=f32(c.fn_bond), ft=f32(c.ft), bonded=c.bonded)
+    return Frame(frame.index, frame.t, particles, contacts, extra=frame.extra)
+
+
+def assert_records_equal(got: list, want: list, stored: int = 2) -> None:
+    """Records equal field by field (arrays exactly, dtype included; NaN == NaN), ``want``'s
+    frames as a version-``stored`` log stores them (:func:`as_v2`; 1: unchanged)."""
     assert len(got) == len(want), (len(got), len(want))
+    if stored == 2:
+        want = [as_v2(r) if isinstance(r, Frame) else r for r in want]
     for a, b in zip(got, want):
         assert type(a) is type(b), (a, b)
         if isinstance(a, Frame):

@@ -9,7 +9,7 @@ import pytest
 
 from slopewatch.cli import main
 from sim.frame import Frame
-from tests.log_samples import CODE_VERSION, SCENARIO, make_records, write_log
+from tests.log_samples import CODE_VERSION, SCENARIO, as_v2, make_records, write_log
 
 
 @pytest.fixture
@@ -94,7 +94,7 @@ def test_export(runner, logs, tmp_path):
     assert {"frame", "t", "id", "x", "y", "vx", "vy", "omega", "radius"} <= set(particles.column_names)
     assert {"frame", "t", "i", "j", "fn", "ft", "bonded"} <= set(contacts.column_names)
     last = contacts.filter(contacts.column("frame").to_numpy() == 4)
-    np.testing.assert_array_equal(last.column("ft").to_numpy(), frames[4].contacts.ft)
+    np.testing.assert_array_equal(last.column("ft").to_numpy(), as_v2(frames[4]).contacts.ft)
     bad = runner.invoke(main, ["log", "export", str(finished), "--out", str(out), "--every", "0"])
     assert bad.exit_code == 2 and "--every" in bad.stderr
 

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tests.log_samples import CODE_VERSION, SCENARIO, assert_records_equal, make_frame, make_records, write_log
+from tests.log_samples import CODE_VERSION, SCENARIO, as_v2, assert_records_equal, make_frame, make_records, write_log
 
 from sim import LOG_FORMAT_VERSION
-from sim.frame import BondBreak, BondCount, Frame, PlateSample, ProbeSample, RunEnd
+from sim.frame import BondBreak, BondCount, Frame, Particles, PlateSample, ProbeSample, RunEnd
 from sim.log import (
     LogFormatError,
     LogTruncatedWarning,
@@ -133,8 +133,10 @@ def test_stock_mcap_reader_opens_our_file(finished):
     arrow = [m for _, c, m in messages if c.topic == "/frames"]
     table = pa.ipc.open_stream(arrow[2].data).read_all()
     assert table.column("t")[0].as_py() == frames[2].t
-    np.testing.assert_array_equal(table.column("c_fn").combine_chunks().flatten().to_numpy(),
-                                  frames[2].contacts.fn)
+    # version 2: a float column is its float32 bytes plane by plane (docs/log-format.md)
+    planes = table.column("c_fn").combine_chunks().flatten().to_numpy()
+    fn = np.ascontiguousarray(planes.reshape(4, -1).T).view("<f4").ravel()
+    np.testing.assert_array_equal(fn, frames[2].contacts.fn.astype(np.float32))
     assert [m.log_time for m in arrow] == [round(f.t * 1e9) for f in frames]
     plates = [json.loads(m.data) for _, c, m in messages if c.topic == "/plate"]
     assert plates[1] == {"t": 0.001, "x": -0.0625, "y": 0.04 - 5e-6, "fx": 0.01, "fy": 1.5}
@@ -517,9 +519,51 @@ def test_export_parquet_tables(finished, tmp_path):
     assert parts.num_rows == sum(len(f.particles) for f in kept)
     f2 = frames[2]
     sel = parts.filter(parts.column("frame").to_numpy() == 2)
+    f2 = as_v2(f2)  # the values the log stores
     np.testing.assert_array_equal(sel.column("x").to_numpy(), f2.particles.x)
     assert set(sel.column("t").to_numpy()) == {f2.t}
     selc = contacts.filter(contacts.column("frame").to_numpy() == 2)
     np.testing.assert_array_equal(selc.column("fn").to_numpy(), f2.contacts.fn)
     np.testing.assert_array_equal(selc.column("bonded").to_numpy(), f2.contacts.bonded)
     assert os.path.exists(result["contacts"])
+
+
+# --- format version 2 (compact frames) and reading version 1 ----------------------------------
+
+
+def test_version_1_logs_still_read_exactly(tmp_path):
+    records = make_records(4, seed=3)
+    path = tmp_path / "v1.mcap"
+    frames = [r for r in records if isinstance(r, Frame)]
+    w = LogWriter(path, SCENARIO, CODE_VERSION, frame_version=1)
+    for r in records:
+        w.write_record(r)
+    w.finish(RunEnd(t=frames[-1].t, frames=len(frames), status="finished"))
+    with open_log(path) as log:
+        assert log.format_version == "1"
+        assert_records_equal(list(log.records())[:-1], records, stored=1)
+
+
+@pytest.mark.parametrize("compression", ["lz4", "zstd", "none"])
+def test_version_2_frames_round_trip_to_float32_and_rebuild_ids(compression):
+    from sim.log.format import decode_frame, encode_frame
+
+    f = make_frame(3, 0.25, n=40, m=90, seed=5)
+    got = decode_frame(encode_frame(f, 2, compression), "test")
+    assert_records_equal([got], [f])
+    # ids that are not 0..n-1 are stored
+    p = f.particles
+    odd = Frame(f.index, f.t, Particles.from_arrays(id=p.id[::-1] + 7, x=p.x, y=p.y, vx=p.vx, vy=p.vy,
+                                                    omega=p.omega, radius=p.radius), f.contacts)
+    assert decode_frame(encode_frame(odd, 2, compression), "test").particles.id.tolist() == (p.id[::-1] + 7).tolist()
+
+
+def test_version_2_is_smaller_and_the_resolution_is_as_documented():
+    from sim.log.format import encode_frame
+
+    f = make_frame(0, 0.0, n=1600, m=3500, seed=1)
+    v1, v2 = encode_frame(f, 1).size, encode_frame(f, 2).size
+    assert v2 < 0.5 * v1
+    # float32 positions in a 0.125 m box: steps of at most 2^-27 m (7.5 nm)
+    x = np.linspace(-0.125, 0.125, 10001)
+    assert np.max(np.abs(x.astype(np.float32) - x)) <= 2.0**-27 / 2

@@ -38,7 +38,7 @@ from typing import Any, Callable
 import numpy as np
 import pyarrow as pa
 
-from .. import LOG_FORMAT_VERSION
+from .. import LOG_FORMAT_VERSION, READABLE_LOG_FORMATS
 from ..frame import (
     CONTACT_FIELDS,
     PARTICLE_FIELDS,
@@ -55,6 +55,7 @@ from ..frame import (
 
 __all__ = [
     "ARROW_ENCODING", "FRAME_SCHEMA", "FRAME_SCHEMA_NAME", "FRAME_TOPIC", "LOG_FORMAT_VERSION",
+    "READABLE_LOG_FORMATS", "FRAME_SCHEMA_V1", "FRAME_COMPRESSIONS",
     "MAGIC", "MAX_RECORD_BYTES", "METADATA_NAME", "READ_PIECE", "RUN_END_TOPIC", "SCALAR_CHANNELS",
     "SCENARIO_ATTACHMENT", "TOPICS", "TOPIC_CLASS", "LogFormatError", "LogTruncatedWarning",
     "decode_frame", "decode_scalar", "encode_frame", "json_bytes", "json_safe", "json_schema",
@@ -190,7 +191,7 @@ _C_COLS = {f"c_{k}": (k, dt) for k, dt in CONTACT_FIELDS.items()}
 _RESERVED = {"index", "t", *_P_COLS, *_C_COLS}
 
 
-def _frame_schema() -> pa.Schema:
+def _frame_schema_v1() -> pa.Schema:
     fields = [pa.field("index", pa.int64(), nullable=False), pa.field("t", pa.float64(), nullable=False)]
     for cols in (_P_COLS, _C_COLS):
         for name, (_, dt) in cols.items():
@@ -198,7 +199,42 @@ def _frame_schema() -> pa.Schema:
     return pa.schema(fields)
 
 
-FRAME_SCHEMA = _frame_schema()
+#: version-1 frames: every array as stored in memory (float64), uncompressed
+FRAME_SCHEMA_V1 = _frame_schema_v1()
+
+# --- version 2: the same frame in about a quarter of the bytes ------------------------------
+#
+# * floats as float32 (positions: 7.5e-9 m steps anywhere in a box within 0.125 m of its
+#   centre, 4.6e-10 m in the paper's +-8 mm overlap band around a grain -- against overlaps of
+#   ~1 um and the bonds' 22 um stretch to failure; forces and speeds to 6e-8 of their value),
+#   each array stored as its four byte planes (all first bytes, then all second bytes, ...) so
+#   that the compressor sees the slowly varying sign/exponent bytes side by side;
+# * rebuilt rather than stored: ``p_id`` when it is 0..n-1 (the simulator's), ``c_fn_contact``
+#   (= fn - fn_bond); contact ``i`` as its differences along the sorted list, ``j`` as j - i;
+# * every buffer compressed (Arrow IPC buffer compression, lz4 frame by default).
+#
+# The schema carries ``slopewatch.frame = 2``; a message without it is a version-1 frame.
+_V2_FLOATS = ("p_x", "p_y", "p_vx", "p_vy", "p_omega", "p_radius", "c_fn", "c_fn_bond", "c_ft")
+_V2_META = {b"slopewatch.frame": b"2"}
+#: frame buffer compressions a writer may choose (Arrow IPC codecs)
+FRAME_COMPRESSIONS = ("lz4", "zstd", "none")
+
+
+def _frame_schema_v2(with_id: bool) -> pa.Schema:
+    fields = [pa.field("index", pa.int64(), nullable=False), pa.field("t", pa.float64(), nullable=False)]
+    if with_id:
+        fields.append(pa.field("p_id", pa.list_(pa.int32()), nullable=False))
+    fields += [pa.field(n, pa.list_(pa.uint8()), nullable=False) for n in _V2_FLOATS[:6]]
+    fields += [pa.field("c_di", pa.list_(pa.int32()), nullable=False),
+               pa.field("c_dj", pa.list_(pa.int32()), nullable=False)]
+    fields += [pa.field(n, pa.list_(pa.uint8()), nullable=False) for n in _V2_FLOATS[6:]]
+    fields.append(pa.field("c_bonded", pa.list_(pa.uint8()), nullable=False))
+    return pa.schema(fields, metadata=_V2_META)
+
+
+#: the schema written now (version 2, ids rebuilt); see docs/log-format.md
+FRAME_SCHEMA = _frame_schema_v2(with_id=False)
+_V2_RESERVED = {"index", "t", "p_id", "c_di", "c_dj", "c_bonded", *_V2_FLOATS}
 
 
 def _list_column(values: np.ndarray) -> pa.ListArray:
@@ -206,14 +242,31 @@ def _list_column(values: np.ndarray) -> pa.ListArray:
     return pa.ListArray.from_arrays(offsets, pa.array(values))
 
 
-def encode_frame(frame: Frame) -> pa.Buffer:
-    """One Frame -> an Arrow IPC stream with one row (see the module docstring)."""
-    arrays = [pa.array([int(frame.index)], pa.int64()), pa.array([float(frame.t)], pa.float64())]
-    arrays += [_list_column(getattr(frame.particles, k)) for k, _ in _P_COLS.values()]
-    arrays += [_list_column(getattr(frame.contacts, k)) for k, _ in _C_COLS.values()]
-    schema = FRAME_SCHEMA
+def _planes(values: np.ndarray) -> np.ndarray:
+    """float32 bytes, plane by plane: (n,) float -> (4 n,) uint8."""
+    b = np.ascontiguousarray(values, dtype="<f4").view(np.uint8).reshape(-1, 4)
+    return np.ascontiguousarray(b.T).reshape(-1)
+
+
+def _unplanes(planes: np.ndarray, where: str, name: str) -> np.ndarray:
+    if planes.shape[0] % 4:
+        raise LogFormatError(f"{where}: frame column {name} has {planes.shape[0]} bytes, not whole float32s")
+    b = np.ascontiguousarray(planes.reshape(4, -1).T)
+    return b.view("<f4").reshape(-1).astype(np.float64)
+
+
+def _ipc(arrays: list, schema: pa.Schema, compression: str | None) -> pa.Buffer:
+    batch = pa.RecordBatch.from_arrays(arrays, schema=schema)
+    sink = pa.BufferOutputStream()
+    options = pa.ipc.IpcWriteOptions(compression=compression) if compression else None
+    with pa.ipc.new_stream(sink, schema, options=options) as ipc:
+        ipc.write_batch(batch)
+    return sink.getvalue()
+
+
+def _with_extra(arrays: list, schema: pa.Schema, frame: Frame, reserved: set) -> pa.Schema:
     for name, value in frame.extra.items():
-        if name in _RESERVED:
+        if name in reserved:
             raise ValueError(f"frame.extra: {name!r} is a reserved column name")
         value = np.ascontiguousarray(value)
         if value.ndim != 1:
@@ -221,11 +274,38 @@ def encode_frame(frame: Frame) -> pa.Buffer:
         column = _list_column(value)
         arrays.append(column)
         schema = schema.append(pa.field(name, column.type, nullable=False))
-    batch = pa.RecordBatch.from_arrays(arrays, schema=schema)
-    sink = pa.BufferOutputStream()
-    with pa.ipc.new_stream(sink, schema) as ipc:
-        ipc.write_batch(batch)
-    return sink.getvalue()
+    return schema
+
+
+def encode_frame(frame: Frame, version: int = 2, compression: str = "lz4") -> pa.Buffer:
+    """One Frame -> an Arrow IPC stream with one row (see the module docstring).
+
+    ``version`` 2 (the default) is the compact layout above with ``compression`` ("lz4",
+    "zstd" or "none"); version 1 stores every array as it is, uncompressed.
+    """
+    if version == 1:
+        arrays = [pa.array([int(frame.index)], pa.int64()), pa.array([float(frame.t)], pa.float64())]
+        arrays += [_list_column(getattr(frame.particles, k)) for k, _ in _P_COLS.values()]
+        arrays += [_list_column(getattr(frame.contacts, k)) for k, _ in _C_COLS.values()]
+        schema = _with_extra(arrays, FRAME_SCHEMA_V1, frame, _RESERVED)
+        return _ipc(arrays, schema, None)
+    if version != 2:
+        raise ValueError(f"frame version must be 1 or 2, got {version!r}")
+    if compression not in FRAME_COMPRESSIONS:
+        raise ValueError(f"frame compression must be one of {', '.join(FRAME_COMPRESSIONS)}, got {compression!r}")
+    p, c = frame.particles, frame.contacts
+    with_id = not np.array_equal(p.id, np.arange(len(p.id)))
+    arrays = [pa.array([int(frame.index)], pa.int64()), pa.array([float(frame.t)], pa.float64())]
+    if with_id:
+        arrays.append(_list_column(p.id))
+    arrays += [_list_column(_planes(getattr(p, n[2:]))) for n in _V2_FLOATS[:6]]
+    ci = c.i.astype(np.int32)
+    arrays += [_list_column(np.diff(ci, prepend=np.int32(0)).astype(np.int32)),
+               _list_column((c.j - c.i).astype(np.int32))]
+    arrays += [_list_column(_planes(getattr(c, n[2:]))) for n in _V2_FLOATS[6:]]
+    arrays.append(_list_column(c.bonded))
+    schema = _with_extra(arrays, _frame_schema_v2(with_id), frame, _V2_RESERVED)
+    return _ipc(arrays, schema, None if compression == "none" else compression)
 
 
 def _column_numpy(column: pa.Array) -> np.ndarray:
@@ -241,6 +321,19 @@ def _column_numpy(column: pa.Array) -> np.ndarray:
         return column.to_numpy(zero_copy_only=False)
 
 
+def _decode_v2(columns: dict, where: str) -> tuple[dict, dict]:
+    """The version-2 columns -> the particle and contact arrays of :mod:`sim.frame`."""
+    f = {n: _unplanes(_column_numpy(columns[n]), where, n) for n in _V2_FLOATS}
+    n = f["p_x"].shape[0]
+    ids = _column_numpy(columns["p_id"]) if "p_id" in columns else np.arange(n, dtype=np.int32)
+    particles = {"id": ids, **{k[2:]: f[k] for k in _V2_FLOATS[:6]}}
+    ci = np.cumsum(_column_numpy(columns["c_di"]), dtype=np.int64)
+    cj = ci + _column_numpy(columns["c_dj"])
+    contacts = {"i": ci, "j": cj, "fn": f["c_fn"], "fn_contact": f["c_fn"] - f["c_fn_bond"],
+                "fn_bond": f["c_fn_bond"], "ft": f["c_ft"], "bonded": _column_numpy(columns["c_bonded"])}
+    return particles, contacts
+
+
 def decode_frame(data: bytes | memoryview, where: str) -> Frame:
     """Arrow IPC message -> Frame; arrays are read-only zero-copy views where possible."""
     view = memoryview(data)
@@ -251,13 +344,18 @@ def decode_frame(data: bytes | memoryview, where: str) -> Frame:
         if batch.num_rows != 1:
             raise LogFormatError(f"{where}: frame message has {batch.num_rows} rows, expected 1")
         names = batch.schema.names
-        missing = [n for n in ("index", "t", *_P_COLS, *_C_COLS) if n not in names]
+        v2 = (batch.schema.metadata or {}).get(b"slopewatch.frame") == b"2"
+        need = ("index", "t", *_V2_FLOATS, "c_di", "c_dj", "c_bonded") if v2 else ("index", "t", *_P_COLS, *_C_COLS)
+        missing = [n for n in need if n not in names]
         if missing:
             raise LogFormatError(f"{where}: frame message lacks column(s) {', '.join(missing)}")
         columns = {n: batch.column(k) for k, n in enumerate(names)}
-        particles = {field: _column_numpy(columns[n]) for n, (field, _) in _P_COLS.items()}
-        contacts = {field: _column_numpy(columns[n]) for n, (field, _) in _C_COLS.items()}
-        extra = {n: _column_numpy(c) for n, c in columns.items() if n not in _RESERVED}
+        if v2:
+            particles, contacts = _decode_v2(columns, where)
+        else:
+            particles = {field: _column_numpy(columns[n]) for n, (field, _) in _P_COLS.items()}
+            contacts = {field: _column_numpy(columns[n]) for n, (field, _) in _C_COLS.items()}
+        extra = {n: _column_numpy(c) for n, c in columns.items() if n not in (_V2_RESERVED if v2 else _RESERVED)}
         return Frame(index=int(columns["index"][0].as_py()), t=float(columns["t"][0].as_py()),
                      particles=Particles.from_arrays(**particles),
                      contacts=Contacts.from_arrays(**contacts), extra=extra)

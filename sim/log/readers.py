@@ -43,7 +43,7 @@ from pathlib import Path
 from typing import IO, Any, Iterator, Protocol, runtime_checkable
 
 from ..frame import Frame, Record, RunEnd
-from .format import LOG_FORMAT_VERSION, READ_PIECE, LogFormatError, LogTruncatedWarning
+from .format import READABLE_LOG_FORMATS, READ_PIECE, LogFormatError, LogTruncatedWarning
 from .parser import Decoder, Splitter
 
 __all__ = ["LogFollower", "LogReader", "LogStream", "follow_log", "read_stream"]
@@ -80,9 +80,9 @@ class ReaderBase:
 
     def _set_meta(self, meta: dict[str, str]) -> None:
         version = meta.get("format_version", "")
-        if version.split(".")[0] != LOG_FORMAT_VERSION.split(".")[0]:
+        if version.split(".")[0] not in READABLE_LOG_FORMATS:
             raise LogFormatError(f"{self.name}: log format version {version!r} is not supported "
-                                 f"(this reader knows {LOG_FORMAT_VERSION})")
+                                 f"(this reader knows {', '.join(READABLE_LOG_FORMATS)})")
         try:
             scenario = json.loads(meta.get("scenario", ""))
         except json.JSONDecodeError:

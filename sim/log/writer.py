@@ -37,7 +37,9 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 from ..frame import BondBreak, BondCount, Frame, PlateSample, ProbeSample, Record, RunEnd
 from .format import (
     ARROW_ENCODING,
+    FRAME_COMPRESSIONS,
     FRAME_SCHEMA,
+    FRAME_SCHEMA_V1,
     FRAME_SCHEMA_NAME,
     FRAME_TOPIC,
     LOG_FORMAT_VERSION,
@@ -206,7 +208,12 @@ class LogWriter:
     code_version : str
         Version of the code that produced the run.
     compression : {"none", "lz4", "zstd"}
-        Chunk compression (see ``docs/log-format.md`` for the measured trade-off).
+        MCAP chunk compression (see ``docs/log-format.md`` for the measured trade-off).
+    frame_version : {2, 1}
+        Log format version: 2 (compact frames, :func:`sim.log.format.encode_frame`) or 1
+        (float64, as version-1 readers expect).
+    frame_compression : {"lz4", "zstd", "none"}
+        Version 2: compression of each frame's buffers (in the frame message itself).
 
     Every ``write_*`` call ends its own chunk and flushes it to the OS, so a reader in
     another process sees the record at once and a SIGKILL loses nothing written. Frames must
@@ -214,20 +221,28 @@ class LogWriter:
     """
 
     def __init__(self, target: str | os.PathLike | IO[bytes], scenario: dict[str, Any],
-                 code_version: str, *, compression: str = "none"):
+                 code_version: str, *, compression: str = "none", frame_version: int = 2,
+                 frame_compression: str = "lz4"):
+        if frame_version not in (1, 2):
+            raise ValueError(f"frame_version must be 1 or 2, got {frame_version!r}")
+        if frame_compression not in FRAME_COMPRESSIONS:
+            raise ValueError(f"frame_compression must be one of {', '.join(FRAME_COMPRESSIONS)}, "
+                             f"got {frame_compression!r}")
+        self._frame_version, self._frame_compression = frame_version, frame_compression
         if hasattr(scenario, "to_dict"):  # a sim.scenario.Scenario
             scenario = scenario.to_dict()
         scenario_json = json.dumps(json_safe(scenario), sort_keys=True, allow_nan=False)
         self._out = _McapOut(target, compression, flush_each=True)
         w = self._out.writer
-        w.add_metadata(METADATA_NAME, {"format_version": LOG_FORMAT_VERSION,
+        w.add_metadata(METADATA_NAME, {"format_version": LOG_FORMAT_VERSION if frame_version == 2 else "1",
                                        "code_version": str(code_version),
                                        "scenario": scenario_json})
         # create_time/log_time 0: no wall clock in the log (same records -> same bytes)
         w.add_attachment(create_time=0, log_time=0, name=SCENARIO_ATTACHMENT,
                          media_type="application/json", data=scenario_json.encode())
         self._frame_ch = self._out.channel(FRAME_TOPIC, FRAME_SCHEMA_NAME, ARROW_ENCODING,
-                                           FRAME_SCHEMA.serialize().to_pybytes(), ARROW_ENCODING)
+                                           (FRAME_SCHEMA if frame_version == 2 else FRAME_SCHEMA_V1)
+                                           .serialize().to_pybytes(), ARROW_ENCODING)
         self._scalar_ch = {cls: self._out.channel(topic, scalar_schema_name(cls),
                                                   SchemaEncoding.JSONSchema,
                                                   json_bytes(json_schema(cls)), MessageEncoding.JSON)
@@ -248,7 +263,8 @@ class LogWriter:
         if not frame.t >= self._last_frame_t:
             raise ValueError(f"frame {frame.index}: t = {frame.t} s is before the previous frame "
                              f"({self._last_frame_t} s); frames must be in time order")
-        self._out.write(self._frame_ch, frame.t, encode_frame(frame))
+        self._out.write(self._frame_ch, frame.t,
+                        encode_frame(frame, self._frame_version, self._frame_compression))
         self._last_frame_t = frame.t
         self.frames += 1
         self.t = max(self.t, frame.t)
