@@ -299,7 +299,13 @@ def main() -> None:
     ap.add_argument("--sources", type=int, default=None)
     ap.add_argument("--exact-64", action="store_true", help="also the exact value at 64x (minutes)")
     ap.add_argument("--threads", type=int, default=1, help="--scale: threads for the sampled searches")
+    ap.add_argument("--latency-only", action="store_true", help="only the live alarm latency")
     args = ap.parse_args()
+    if args.latency_only:
+        result = {"load_average_1min": os.getloadavg()[0],
+                  **latency(args.live_frames, args.live_frames * 2 // 3, args.pace)}
+        print(json.dumps(result))
+        return
     if args.scale:
         result = scale([int(f) for f in args.factors.split(",")], args.seeds, args.sources, args.exact_64,
                        args.threads)

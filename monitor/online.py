@@ -26,6 +26,7 @@ Examples
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import sys
@@ -551,6 +552,60 @@ class LagMeter:
         return None
 
 
+class LiveCollector:
+    """Python's garbage collector kept off the alarm's path while following a live log.
+
+    A cyclic collection runs when allocations pass a threshold, i.e. inside whatever frame
+    happens to cross it, and a full one walks every object of the process (a few ms with
+    numpy, igraph and pyarrow loaded): a latency tail. Live, the objects that exist once the
+    first frame is done (modules, the monitor) are frozen out of collection (``gc.freeze``),
+    automatic collection is off, and the young generation is collected after each frame's
+    events are out, the older ones every :attr:`MIDDLE_EVERY` and :attr:`FULL_EVERY` frames
+    (so garbage cycles are still freed). The previous state is restored on :meth:`close`.
+    """
+
+    MIDDLE_EVERY = 64
+    FULL_EVERY = 4096
+
+    def __init__(self):
+        self._was_enabled = gc.isenabled()
+        self._frames = 0
+
+    def frame_done(self) -> None:
+        self._frames += 1
+        if self._frames == 1:
+            gc.collect()
+            gc.freeze()
+            gc.disable()
+        elif self._frames % self.FULL_EVERY == 0:
+            gc.collect(2)
+        elif self._frames % self.MIDDLE_EVERY == 0:
+            gc.collect(1)
+        else:
+            gc.collect(0)
+
+    def close(self) -> None:
+        if self._frames:
+            gc.unfreeze()
+        if self._was_enabled:
+            gc.enable()
+
+
+def warm_up(scenario: Scenario) -> None:
+    """Run the frame path once on a small synthetic frame (decode, edges, regions, metrics) so
+    that the first real frame of a live log does not pay for first calls into igraph, pyarrow's
+    codecs and numpy (measured: the first frames took 40-110 ms against ~10 ms later)."""
+    from sim.log.format import decode_frame, encode_frame
+
+    from .synthetic import hex_pile_frame
+
+    try:
+        frame = hex_pile_frame(scenario, n_particles=60, contacts=120)
+        Monitor(scenario).process(decode_frame(encode_frame(frame), "warm-up"))
+    except (ValueError, MonitorError):  # an outline the stand-in pile does not fit: no warm-up
+        pass
+
+
 def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
         lag: LagMeter | None = None) -> Summary:
     """Feed every record to the monitor, every event to every sink; return the summary.
@@ -558,11 +613,17 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
     The summary is written to the sinks and the sinks are closed at the end, also when the
     records end early (a crashed or truncated log) or a sink fails. With ``lag``, the time
     spent waiting for each record is measured and lag events are added (wall-clock only:
-    metrics, alarms and summary never depend on it).
+    metrics, alarms and summary never depend on it). Live (with ``lag``) the frame path is
+    warmed up first (:func:`warm_up`) and the garbage collector is kept off the alarm's path
+    (:class:`LiveCollector`).
     """
     sinks = list(sinks)
     frame_interval = monitor.scenario.run.frame_interval
     iterator = iter(records)
+    collector = None
+    if lag is not None:
+        warm_up(monitor.scenario)
+        collector = LiveCollector()
     try:
         while True:
             fetch = time.monotonic()
@@ -581,11 +642,14 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
                 if late is not None:
                     for sink in sinks:
                         sink.write(late)
+                collector.frame_done()
         summary = monitor.summary()
         for sink in sinks:
             sink.write(summary)
         return summary
     finally:
+        if collector is not None:
+            collector.close()
         for sink in sinks:
             sink.close()
 

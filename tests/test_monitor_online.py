@@ -306,3 +306,38 @@ def test_quick_run_between_a_and_b_alarms_between_first_breaks_and_e_peak(tmp_pa
     breaks = sorted(r.t for r in records if isinstance(r, BondBreak))
     assert summary.alarm_time_s is not None
     assert breaks and breaks[0] - s.run.frame_interval <= summary.alarm_time_s < summary.e_peak_time_s
+
+
+def test_live_collector_keeps_gc_off_the_frame_path_and_restores_it():
+    import gc
+
+    from monitor.online import LiveCollector
+
+    assert gc.isenabled()
+    c = LiveCollector()
+    c.frame_done()  # first frame: collect, freeze, automatic collection off
+    assert not gc.isenabled() and gc.get_freeze_count() > 0
+    junk = []
+    junk.append(junk)  # a reference cycle
+    del junk
+    for _ in range(LiveCollector.MIDDLE_EVERY):
+        c.frame_done()  # young generation collected after each frame
+    assert gc.get_count()[0] < 700
+    c.close()
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+
+
+def test_live_run_gives_the_same_events_and_restores_gc(log_path):
+    """With ``lag`` (live) run() warms up and keeps the collector off the frame path: the same
+    events, and the collector is back as it was afterwards."""
+    import gc
+
+    def monitored(lag):
+        reader, scen = open_records(str(log_path))
+        buf = io.StringIO()
+        with reader:
+            run(reader, Monitor(scen), [JsonLinesSink(buf)], lag=lag)
+        return events_json(buf.getvalue())
+
+    assert monitored(LagMeter()) == monitored(None)
+    assert gc.isenabled() and gc.get_freeze_count() == 0

@@ -259,7 +259,8 @@ class LogFollower(SequentialReader):
                 if self.stall_timeout is not None and now - last_growth > self.stall_timeout:
                     self._stopped = "stalled"
                     return
-                time.sleep(self.poll_interval)
+                idle = now - last_growth > FOLLOW_IDLE_AFTER
+                time.sleep(max(self.poll_interval, FOLLOW_IDLE_POLL) if idle else self.poll_interval)
         finally:
             os.close(fd)
 
@@ -276,7 +277,14 @@ class LogFollower(SequentialReader):
         warnings.warn(LogTruncatedWarning(message), stacklevel=4)
 
 
-def follow_log(path: str | os.PathLike, poll_interval: float = 0.002,
+#: how long a follower sleeps between looks at a file that has not grown, s: 0.5 ms adds at most
+#: that (a quarter on average) to a record's latency, for a few 10-us system calls per look
+FOLLOW_POLL = 0.0005
+#: after this long without growth (the simulator packing, say) the follower looks every 2 ms
+FOLLOW_IDLE_AFTER, FOLLOW_IDLE_POLL = 1.0, 0.002
+
+
+def follow_log(path: str | os.PathLike, poll_interval: float = FOLLOW_POLL,
                stall_timeout: float | None = None, wait_timeout: float | None = None) -> LogFollower:
     """Follow a log as it is written: each complete record once, in write order, as it lands.
 
@@ -284,7 +292,8 @@ def follow_log(path: str | os.PathLike, poll_interval: float = 0.002,
     ----------
     path : path of the log
     poll_interval : float, s
-        Sleep between looks at the file when no new bytes have come.
+        Sleep between looks at the file when no new bytes have come (after
+        :data:`FOLLOW_IDLE_AFTER` s without any, at least :data:`FOLLOW_IDLE_POLL`).
     stall_timeout : float, s, optional
         Give up (with :class:`LogTruncatedWarning`) when the file has not grown for this long,
         even though its writer still holds the lock.
