@@ -198,14 +198,36 @@ def scale(factors: list[int], seeds: int, sources: int | None, exact_64: bool, t
     return out
 
 
-def latency(frames: int, crack: int, pace: float) -> dict:
+#: The live monitor as ``slopewatch monitor LOG --follow --json`` runs it (the same calls), with
+#: one of issue 12's latency fixes undone for the variants (a monkeypatch in that process), to
+#: attribute the tail. It says "ready" on stderr once imported, before it waits for the file.
+_LIVE_MONITOR = """
+import sys
+from sim.log import open_records, readers
+from monitor import online
+variant, path = sys.argv[1], sys.argv[2]
+if variant in ("poll_2ms", "as_before"):
+    readers.follow_log.__defaults__ = (0.002, None, None)
+if variant in ("gc_on", "as_before"):
+    online.LiveCollector.frame_done = lambda self: None
+if variant in ("no_warm_up", "as_before"):
+    online.warm_up = lambda scenario: None
+print("ready", file=sys.stderr, flush=True)
+reader, scenario = open_records(path, follow=True)
+with reader:
+    online.run(reader, online.Monitor(scenario), [online.JsonLinesSink(sys.stdout)], lag=online.LagMeter())
+"""
+LATENCY_VARIANTS = ("now", "poll_2ms", "gc_on", "no_warm_up", "as_before")
+
+
+def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
     root = Path(__file__).resolve().parents[1]
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "live.mcap"
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        mon = subprocess.Popen([sys.executable, "-m", "slopewatch", "monitor", str(path), "--follow", "--json"],
+        mon = subprocess.Popen([sys.executable, "-c", _LIVE_MONITOR, variant, str(path)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=root, env=env)
-        time.sleep(1.0)  # let the monitor import and start waiting for the file
+        mon.stderr.readline()  # "ready": imported, about to wait for the file
         writer = subprocess.Popen([sys.executable, "-m", "monitor.synthetic", str(path), str(pace), str(frames),
                                    str(crack)], stderr=subprocess.PIPE, text=True, cwd=root, env=env)
         line_at: dict[int, float] = {}
@@ -228,6 +250,10 @@ def latency(frames: int, crack: int, pace: float) -> dict:
         writer.wait(timeout=60)
     lat = np.array([(line_at[k] - flushed[k]) * 1e3 for k in sorted(flushed) if k in line_at])
     return {
+        "variant": variant,
+        "alarm_latency_first_frame_ms": float(lat[0]),
+        "variant": variant,
+        "alarm_latency_first_frame_ms": float(lat[0]),
         "alarm_latency_median_ms": float(np.median(lat)),
         "alarm_latency_p99_ms": float(np.percentile(lat, 99)),
         "alarm_latency_max_ms": float(lat.max()),
@@ -300,11 +326,16 @@ def main() -> None:
     ap.add_argument("--exact-64", action="store_true", help="also the exact value at 64x (minutes)")
     ap.add_argument("--threads", type=int, default=1, help="--scale: threads for the sampled searches")
     ap.add_argument("--latency-only", action="store_true", help="only the live alarm latency")
+    ap.add_argument("--latency-variants", action="store_true",
+                    help="with --latency-only: also each latency fix undone in turn, same run")
     args = ap.parse_args()
     if args.latency_only:
-        result = {"load_average_1min": os.getloadavg()[0],
-                  **latency(args.live_frames, args.live_frames * 2 // 3, args.pace)}
-        print(json.dumps(result))
+        rows = []
+        for variant in (LATENCY_VARIANTS if args.latency_variants else ("now",)):
+            load = os.getloadavg()[0]
+            rows.append({"load_average_1min": round(load, 2),
+                         **latency(args.live_frames, args.live_frames * 2 // 3, args.pace, variant)})
+            print(json.dumps(rows[-1]), flush=True)
         return
     if args.scale:
         result = scale([int(f) for f in args.factors.split(",")], args.seeds, args.sources, args.exact_64,
