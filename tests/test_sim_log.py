@@ -567,3 +567,20 @@ def test_version_2_is_smaller_and_the_resolution_is_as_documented():
     # float32 positions in a 0.125 m box: steps of at most 2^-27 m (7.5 nm)
     x = np.linspace(-0.125, 0.125, 10001)
     assert np.max(np.abs(x.astype(np.float32) - x)) <= 2.0**-27 / 2
+
+
+def test_recovering_a_version_1_log_keeps_version_1(tmp_path):
+    from sim.log import recover_log
+
+    records = make_records(3, seed=4)
+    src, dst = tmp_path / "v1.mcap", tmp_path / "fixed.mcap"
+    w = LogWriter(src, SCENARIO, CODE_VERSION, frame_version=1)
+    for r in records:
+        w.write_record(r)
+    w._out.target.stream.flush()  # a writer that died: no end marker, no summary
+    with pytest.warns(LogTruncatedWarning):
+        recover_log(src, dst)
+    w._out.target.close()
+    with open_log(dst) as log:
+        assert log.format_version == "1"
+        assert_records_equal(list(log.records())[:-1], records, stored=1)

@@ -18,11 +18,13 @@ def recover_log(source: str | os.PathLike, dest: str | os.PathLike) -> dict[str,
 
     A log without an end-of-run marker gets ``RunEnd(status="error")`` whose message says
     where the original was cut. Returns the frame count, the cut offset and whether a
-    marker was added. Warnings of the source (truncation) are the caller's to show.
+    marker was added. Warnings of the source (truncation) are the caller's to show. The copy
+    keeps the source's format version (its frames are copied as they were encoded).
     """
     if Path(source).resolve() == Path(dest).resolve():
         raise ValueError(f"{dest}: the output must differ from the log being recovered")
-    with open_log(source) as log, LogWriter(dest, log.scenario, log.code_version) as writer:
+    with open_log(source) as log, LogWriter(dest, log.scenario, log.code_version,
+                                            frame_version=1 if log.format_version == "1" else 2) as writer:
         for message in log.raw_messages():
             writer.write_raw(message)
         if log.run_end is not None:
