@@ -129,6 +129,26 @@ def measure(s: Scenario, bonds: bool, threads: int, steps: int, grains: int | No
             "load_average_1min": round(os.getloadavg()[0], 2)}
 
 
+def measure_auto(s: Scenario, bonds: bool, steps: int, grains: int | None = None, chunk: int = 500) -> dict:
+    """The engine's default (threads chosen by timing), advanced ``chunk`` steps at a time as a
+    run advances frame by frame; reports the speed and what the chooser settled on."""
+    eng = build(s, bonds, None, grains)
+    eng.advance(10)
+    t0 = time.perf_counter()
+    done = 0
+    while done < steps:
+        eng.advance(min(chunk, steps - done))
+        done += min(chunk, steps - done)
+    seconds = time.perf_counter() - t0
+    n = eng.n_particles
+    chooser = eng._chooser
+    return {"particles": n, "steps": steps, "chunk": chunk, "seconds": round(seconds, 4),
+            "particle_steps_per_s": n * steps / seconds, "threads_chosen": eng.threads,
+            "chooser_ns_per_particle_step": ({str(k): (None if v is None else round(1e9 * v / n, 1))
+                                              for k, v in chooser.cost.items()} if chooser else None),
+            "load_average_1min": round(os.getloadavg()[0], 2)}
+
+
 @numba.njit(parallel=True, cache=True)
 def _empty_region(a):
     for i in numba.prange(a.shape[0]):
@@ -162,6 +182,7 @@ def measure_pile(base: Scenario, grains: int | None, bonds: bool, steps: int, sc
     result["bonds_off" if bonds else "bonds_on"] = other
     other_1 = measure(base, not bonds, 1, steps, grains)
     result[("bonds_off" if bonds else "bonds_on") + "_1_thread"] = other_1
+    result["auto"] = measure_auto(base, bonds, steps, grains)
     anchor = "yade_bonded" if bonds else "liggghts_2_ranks"
     result["vs_anchor"] = {anchor: result["particle_steps_per_s"] / ANCHORS[anchor]}
     on, off = (result, other) if bonds else (other, result)
@@ -204,7 +225,7 @@ def one_layer(args) -> dict:
 def layers_table(runs: dict) -> list[str]:
     """One line per layer and pile: particle-steps/s (1e6) with all threads and one thread."""
     lines = [f"{'layer':10} {'pile':8} {'grains':>6} {'bonds on, N thr':>15} {'bonds on, 1 thr':>15} "
-             f"{'bonds off, N thr':>16} {'bonds off, 1 thr':>16} {'region us (1/N)':>16} {'load':>10}"]
+             f"{'main, auto (thr)':>16} {'bonds off, N thr':>16} {'bonds off, 1 thr':>16} {'region us (1/N)':>16} {'load':>10}"]
     for layer, r in runs.items():
         if "error" in r:
             lines.append(f"{layer:10} unavailable: {r['error']}")
@@ -218,7 +239,8 @@ def layers_table(runs: dict) -> list[str]:
             on, on1 = (p, p["reference_1_thread"]) if bonds_on else (p["bonds_on"], p["bonds_on_1_thread"])
             off, off1 = (p["bonds_off"], p["bonds_off_1_thread"]) if bonds_on else (p, p["reference_1_thread"])
             f = lambda d: f"{d['particle_steps_per_s'] / 1e6:.2f}"
-            lines.append(f"{layer:10} {name:8} {p['particles']:>6} {f(on):>15} {f(on1):>15} "
+            auto = f"{f(p['auto'])} ({p['auto']['threads_chosen']})"
+            lines.append(f"{layer:10} {name:8} {p['particles']:>6} {f(on):>15} {f(on1):>15} {auto:>16} "
                          f"{f(off):>16} {f(off1):>16} {reg:>16} "
                          f"{r['load_average_1min_start']:>4}-{r['load_average_1min_end']:<5}")
     return lines

@@ -41,6 +41,7 @@ Examples
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numba
@@ -127,11 +128,11 @@ class Engine:
     t : float, s
         Time of the given state.
     threads : int, optional
-        Threads for the parallel kernels; default all of numba's threads when there are at
-        least :data:`PARALLEL_MIN_PARTICLES` grains and the threading layer is OpenMP, else 1
-        (for a few grains the cost of waking threads every step exceeds the work, and on
-        numba's other layers a parallel region costs more than it saves:
-        :mod:`sim.kernels.layer`).
+        Threads for the parallel kernels. Default: below :data:`PARALLEL_MIN_PARTICLES` grains
+        (or with one numba thread) 1, since for a few grains waking threads every step costs
+        more than the work; above, chosen by timing (:class:`sim.kernels.layer.ThreadChooser`:
+        all threads or one, whichever advances faster on this machine, layer and load). Setting
+        :attr:`threads` fixes the count.
 
     Raises
     ------
@@ -178,11 +179,14 @@ class Engine:
                              f"{self._radius[k]:.3g} m lies (half) beyond a wall or the floor of the box")
         self._vel[self._fixed] = 0.0
         self._omega[self._fixed] = 0.0
+        self._chooser: layer.ThreadChooser | None = None
         if threads is None:
-            threads = layer.default_threads(n, PARALLEL_MIN_PARTICLES)
-        if not 1 <= int(threads) <= numba.config.NUMBA_NUM_THREADS:
-            raise ValueError(f"threads must be in 1..{numba.config.NUMBA_NUM_THREADS}, got {threads}")
-        self.threads = int(threads)
+            many = numba.config.NUMBA_NUM_THREADS
+            if n >= PARALLEL_MIN_PARTICLES and many > 1:
+                self._chooser = layer.ThreadChooser(many)
+            self._threads = 1
+        else:
+            self.threads = threads
         mat = scenario.material
         self._mass = mat.density * 4.0 / 3.0 * math.pi * self._radius**3
         self._inertia = 0.4 * self._mass * self._radius**2
@@ -252,17 +256,32 @@ class Engine:
         self._t_origin = float(value)
         self._k = 0
 
+    @property
+    def threads(self) -> int:
+        """Threads of the next advance (chosen by timing unless set; see the constructor)."""
+        return self._chooser.best if self._chooser is not None else self._threads
+
+    @threads.setter
+    def threads(self, value: int) -> None:
+        if not 1 <= int(value) <= numba.config.NUMBA_NUM_THREADS:
+            raise ValueError(f"threads must be in 1..{numba.config.NUMBA_NUM_THREADS}, got {value}")
+        self._threads = int(value)
+        self._chooser = None
+
     def advance(self, n_steps: int) -> None:
         """Take ``n_steps`` time steps. Raises :class:`BlowUpError`."""
         n_steps = int(n_steps)
         if n_steps < 0:
             raise ValueError(f"n_steps must be >= 0, got {n_steps}")
         out = np.zeros(3, np.int64)
-        left = n_steps
+        threads = self._chooser.threads() if self._chooser is not None else self._threads
         threads_before = numba.get_num_threads()
-        numba.set_num_threads(self.threads)
+        numba.set_num_threads(threads)
         try:
-            self._advance(left, out)
+            start = time.perf_counter()
+            self._advance(n_steps, out)
+            if self._chooser is not None:  # wall time: the speed the user gets
+                self._chooser.record(threads, n_steps, time.perf_counter() - start)
         finally:
             numba.set_num_threads(threads_before)
 

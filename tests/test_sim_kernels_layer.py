@@ -25,7 +25,7 @@ n = PARALLEL_MIN_PARTICLES
 x = np.linspace(s.box.x_min + 0.004, s.box.x_max - 0.004, n)
 e = Engine(s, np.stack([x, np.full(n, s.box.y_floor + 0.01)], axis=1), np.full(n, 1e-4))
 e.advance(2)
-print(json.dumps({"layer": numba.threading_layer(), "threads": e.threads,
+print(json.dumps({"layer": numba.threading_layer(), "threads": e.threads, "auto": e._chooser is not None,
                   "wait": os.environ.get("OMP_WAIT_POLICY"), "num_threads": numba.config.NUMBA_NUM_THREADS}))
 """
 
@@ -54,8 +54,7 @@ def test_default_layer_is_the_first_available_of_the_documented_order():
     got = probe()
     assert got["layer"] == available_layers()[0]
     assert got["wait"] == "PASSIVE"
-    # all threads on OpenMP, one on a slower layer
-    assert got["threads"] == (got["num_threads"] if got["layer"] in layer.FAST_LAYERS else 1)
+    assert got["auto"]  # the thread count is chosen by timing
 
 
 def test_openmp_is_chosen_over_tbb_when_both_are_there():
@@ -64,9 +63,35 @@ def test_openmp_is_chosen_over_tbb_when_both_are_there():
     assert probe()["layer"] == "omp"
 
 
-def test_a_layer_the_user_names_is_kept_and_runs_on_one_thread():
+def test_a_layer_the_user_names_is_kept():
     got = probe(NUMBA_THREADING_LAYER="workqueue")
-    assert (got["layer"], got["threads"]) == ("workqueue", 1)
+    assert got["layer"] == "workqueue" and got["auto"]
+
+
+def test_one_numba_thread_means_no_choosing():
+    got = probe(NUMBA_NUM_THREADS="1")
+    assert (got["threads"], got["auto"]) == (1, False)
+
+
+def test_thread_chooser_keeps_the_faster_and_probes_the_other():
+    c = layer.ThreadChooser(2, probe_every=8)
+    timings = {2: 3.0, 1: 1.0}  # s per 1000 steps: one thread is faster here
+    used = []
+    for _ in range(40):
+        k = c.threads()
+        used.append(k)
+        c.record(k, 1000, timings[k])
+    assert used[:3] == [2, 2, 1]  # untimed first advance, then each option once
+    assert c.best == 1 and used[3:].count(2) == sum(1 for n in range(4, 41) if n % 8 == 0)
+    timings = {2: 0.5, 1: 1.0}  # the machine got quiet: the probes find two threads faster
+    for _ in range(40):
+        k = c.threads()
+        c.record(k, 1000, timings[k])
+    assert c.best == 2
+    c.record(1, 10, 100.0)  # too short to time
+    assert c.best == 2
+    with pytest.raises(ValueError):
+        layer.ThreadChooser(1)
 
 
 def test_the_users_wait_policy_and_layer_order_are_kept():

@@ -16,9 +16,12 @@ The user still decides: ``NUMBA_THREADING_LAYER`` (a named layer),
 ``NUMBA_THREADING_LAYER_PRIORITY`` (an order), ``OMP_WAIT_POLICY`` and ``GOMP_SPINCOUNT`` in the
 environment are left alone.
 
-When the layer that ends up running is not OpenMP (OpenMP missing, or chosen by the user), the
-engine defaults to one thread (:func:`default_threads`): on the measured machine neither
-workqueue nor TBB beat one thread on a paper-size pile. An explicit ``threads=`` still wins.
+How many threads is measured, not guessed (:class:`ThreadChooser`): on the measured 2-core
+machine every layer's 2-thread step was faster than one thread at one moment and slower at
+another, depending on what else ran (bench_sim, paper pile, bonds on, 2 threads / 1 thread:
+OpenMP 3.9/5.2e6 at load 4, TBB 9.1/7.7e6 at load 3, workqueue 2.6/2.3e6), so the engine times
+its own advances on all threads and on one and keeps the faster, re-checking the other now and
+then. Results do not depend on the thread count, so this changes only the speed.
 """
 
 from __future__ import annotations
@@ -29,8 +32,6 @@ import numba
 
 #: layer order set before the first parallel call, fastest first
 PRIORITY = ("omp", "workqueue", "tbb")
-#: layers whose 2-thread step beat one thread on a paper-size pile (see the module docstring)
-FAST_LAYERS = frozenset({"omp"})
 
 
 def prefer_openmp() -> bool:
@@ -61,9 +62,59 @@ def active_layer() -> str:
     return numba.threading_layer()
 
 
-def default_threads(n_particles: int, parallel_min_particles: int) -> int:
-    """Threads the engine uses when not told: all of numba's on a fast layer and a pile of at
-    least ``parallel_min_particles`` grains, else 1."""
-    if n_particles < parallel_min_particles or active_layer() not in FAST_LAYERS:
-        return 1
-    return numba.config.NUMBA_NUM_THREADS
+class ThreadChooser:
+    """Picks the thread count of each engine advance by timing them: all threads or one.
+
+    The first advance is not timed (it may compile or load cached kernels and starts the
+    threads); then each option is timed once, the cheaper one (smoothed seconds per step) is
+    used, and every ``probe_every``-th advance runs the other one again so a change of load or
+    pile is noticed. Advances of fewer than ``min_steps`` steps are not timed.
+
+    Examples
+    --------
+    >>> c = ThreadChooser(2)
+    >>> [c.threads() for _ in range(1)], c.record(2, 1000, 9.0)   # first advance: not timed
+    ([2], None)
+    >>> c.threads(), c.record(2, 1000, 2.0), c.threads(), c.record(1, 1000, 1.0)
+    (2, None, 1, None)
+    >>> c.threads(), c.best
+    (1, 1)
+    """
+
+    def __init__(self, many: int, probe_every: int = 32, min_steps: int = 64):
+        if many < 2:
+            raise ValueError(f"ThreadChooser needs at least 2 threads to choose from, got {many}")
+        self.options = (int(many), 1)
+        self.probe_every, self.min_steps = int(probe_every), int(min_steps)
+        self.cost: dict[int, float | None] = {o: None for o in self.options}  # s per step
+        self._calls = 0
+        self._timed_once = False
+
+    @property
+    def best(self) -> int:
+        """The cheaper option so far (all threads until both are timed)."""
+        if any(c is None for c in self.cost.values()):
+            return self.options[0]
+        return min(self.options, key=lambda o: self.cost[o])
+
+    def threads(self) -> int:
+        """Thread count for the next advance."""
+        self._calls += 1
+        for option in self.options:
+            if self.cost[option] is None:
+                return option
+        best = self.best
+        if self._calls % self.probe_every == 0:
+            return self.options[1] if best == self.options[0] else self.options[0]
+        return best
+
+    def record(self, threads: int, steps: int, seconds: float) -> None:
+        """The advance just made: ``steps`` steps on ``threads`` threads in ``seconds`` (wall)."""
+        if not self._timed_once:  # the first advance pays for compiling and starting threads
+            self._timed_once = True
+            return
+        if steps < self.min_steps or threads not in self.cost:
+            return
+        c = seconds / steps
+        old = self.cost[threads]
+        self.cost[threads] = c if old is None else 0.5 * (old + c)
