@@ -202,20 +202,43 @@ def scale(factors: list[int], seeds: int, sources: int | None, exact_64: bool, t
 #: one of issue 12's latency fixes undone for the variants (a monkeypatch in that process), to
 #: attribute the tail. It says "ready" on stderr once imported, before it waits for the file.
 _LIVE_MONITOR = """
-import sys
+import gc, json, sys, time
 from sim.log import open_records, readers
 from monitor import online
 variant, path = sys.argv[1], sys.argv[2]
 if variant in ("poll_2ms", "as_before"):
     readers.follow_log.__defaults__ = (0.002, None, None)
+class Untouched:  # the collector left as it is
+    def __init__(self): pass
+    def frame_done(self): pass
+    def close(self): pass
 if variant in ("gc_on", "as_before"):
-    online.LiveCollector.frame_done = lambda self: None
-if variant in ("no_warm_up", "as_before"):
-    online.warm_up = lambda scenario: None
+    online.LiveCollector = Untouched
+if variant not in ("no_warm_up", "as_before"):
+    online.prepare_live()  # as slopewatch monitor --follow does before it opens the log
+# where a frame's time goes: collector pauses, and per frame the wait+read+decode (fetch) and
+# the work up to the watched region's line (to_line), timed around the sink
+pauses, marks = [], []
+gc.callbacks.append(lambda phase, info: pauses.append((phase, time.perf_counter())))
+class Timed(online.JsonLinesSink):
+    def write(self, event):
+        super().write(event)
+        if event.type == "metrics" and event.region == "II":
+            marks.append(("line", event.frame, time.perf_counter()))
+real_events = online.Monitor._events
+def events(self, record):
+    marks.append(("start", getattr(record, "index", None), time.perf_counter()))
+    yield from real_events(self, record)
+online.Monitor._events = events
 print("ready", file=sys.stderr, flush=True)
 reader, scenario = open_records(path, follow=True)
 with reader:
-    online.run(reader, online.Monitor(scenario), [online.JsonLinesSink(sys.stdout)], lag=online.LagMeter())
+    online.run(reader, online.Monitor(scenario), [Timed(sys.stdout)], lag=online.LagMeter())
+gc_ms = [1e3 * (b[1] - a[1]) for a, b in zip(pauses, pauses[1:]) if a[0] == "start" and b[0] == "stop"]
+starts = {k: t for kind, k, t in marks if kind == "start"}
+work = [1e3 * (t - starts[k]) for kind, k, t in marks if kind == "line" and k in starts]
+print(json.dumps({"gc_pauses": len(gc_ms), "gc_pause_ms_max": max(gc_ms, default=0.0),
+                  "gc_pause_ms_total": sum(gc_ms), "work_to_line_ms": work}), file=sys.stderr, flush=True)
 """
 LATENCY_VARIANTS = ("now", "poll_2ms", "gc_on", "no_warm_up", "as_before")
 
@@ -243,14 +266,20 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
             elif event["type"] == "lag":
                 print(f"monitor reported lag: {event}", file=sys.stderr)
         mon.wait(timeout=60)
+        inside = json.loads(mon.stderr.read().strip().splitlines()[-1])
         flushed = {}
         for line in writer.stderr:
             k, w = line.split()
             flushed[int(k)] = float(w)
         writer.wait(timeout=60)
     lat = np.array([(line_at[k] - flushed[k]) * 1e3 for k in sorted(flushed) if k in line_at])
+    work = np.array(inside["work_to_line_ms"])
     return {
         "variant": variant,
+        # inside the monitor: record handed over -> region II's line written (decode excluded)
+        "work_to_line_ms_median": float(np.median(work)), "work_to_line_ms_p99": float(np.percentile(work, 99)),
+        "work_to_line_ms_max": float(work.max()),
+        "gc_pauses": inside["gc_pauses"], "gc_pause_ms_max": inside["gc_pause_ms_max"],
         "alarm_latency_first_frame_ms": float(lat[0]),
         "variant": variant,
         "alarm_latency_first_frame_ms": float(lat[0]),

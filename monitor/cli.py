@@ -45,7 +45,8 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
     from sim.log import LogFormatError, open_records
 
     from .network import make_edge_rule
-    from .online import JsonLinesSink, LagMeter, McapSink, Monitor, MonitorError, ParquetSink, TextSink, run
+    from .online import (JsonLinesSink, LagMeter, McapSink, Monitor, MonitorError, ParquetSink, TextSink,
+                         prepare_live, run)
     from .regions import RegionError, default_regions, load_regions
 
     if log == "-" and follow:
@@ -53,6 +54,8 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
     with cli_errors(LogFormatError, RegionError, MonitorError):
         rule = make_edge_rule(edge_rule)
         layout = load_regions(regions_file) if regions_file else None
+        if follow or log == "-":
+            prepare_live()  # while nothing waits: the first frame's latency is then like the rest
         reader, scenario = open_records(log, follow=follow, stdin=sys.stdin.buffer, stall_timeout=stall_timeout)
         with reader:
             layout = layout or default_regions(scenario)

@@ -557,11 +557,12 @@ class LiveCollector:
 
     A cyclic collection runs when allocations pass a threshold, i.e. inside whatever frame
     happens to cross it, and a full one walks every object of the process (a few ms with
-    numpy, igraph and pyarrow loaded): a latency tail. Live, the objects that exist once the
-    first frame is done (modules, the monitor) are frozen out of collection (``gc.freeze``),
-    automatic collection is off, and the young generation is collected after each frame's
-    events are out, the older ones every :attr:`MIDDLE_EVERY` and :attr:`FULL_EVERY` frames
-    (so garbage cycles are still freed). The previous state is restored on :meth:`close`.
+    numpy, igraph and pyarrow loaded, 100 ms on a busy machine): a latency tail. Live, the
+    objects that exist when following starts (modules, the monitor) are frozen out of
+    collection (``gc.freeze``, cheap; :func:`prepare_live` collects before that, while no frame
+    waits), automatic collection is off, and the young generation is collected after each
+    frame's events are out, the older ones every :attr:`MIDDLE_EVERY` and :attr:`FULL_EVERY`
+    frames (so garbage cycles are still freed). :meth:`close` restores the previous state.
     """
 
     MIDDLE_EVERY = 64
@@ -570,14 +571,12 @@ class LiveCollector:
     def __init__(self):
         self._was_enabled = gc.isenabled()
         self._frames = 0
+        gc.freeze()
+        gc.disable()
 
     def frame_done(self) -> None:
         self._frames += 1
-        if self._frames == 1:
-            gc.collect()
-            gc.freeze()
-            gc.disable()
-        elif self._frames % self.FULL_EVERY == 0:
+        if self._frames % self.FULL_EVERY == 0:
             gc.collect(2)
         elif self._frames % self.MIDDLE_EVERY == 0:
             gc.collect(1)
@@ -585,10 +584,20 @@ class LiveCollector:
             gc.collect(0)
 
     def close(self) -> None:
-        if self._frames:
-            gc.unfreeze()
+        gc.unfreeze()
         if self._was_enabled:
             gc.enable()
+
+
+def prepare_live(scenario: Scenario | None = None) -> None:
+    """Before following a live log (while no frame waits): :func:`warm_up` on ``scenario``
+    (default: the built-in paper scenario) and one full garbage collection."""
+    if scenario is None:
+        from sim.scenario import load_scenario
+
+        scenario = load_scenario("paper")
+    warm_up(scenario)
+    gc.collect()
 
 
 def warm_up(scenario: Scenario) -> None:
@@ -613,17 +622,14 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable[Sink] = (),
     The summary is written to the sinks and the sinks are closed at the end, also when the
     records end early (a crashed or truncated log) or a sink fails. With ``lag``, the time
     spent waiting for each record is measured and lag events are added (wall-clock only:
-    metrics, alarms and summary never depend on it). Live (with ``lag``) the frame path is
-    warmed up first (:func:`warm_up`) and the garbage collector is kept off the alarm's path
-    (:class:`LiveCollector`).
+    metrics, alarms and summary never depend on it). Live (with ``lag``) the garbage collector
+    is kept off the alarm's path (:class:`LiveCollector`); call :func:`prepare_live` before
+    waiting for the log so the first frame does not pay for first calls and a full collection.
     """
     sinks = list(sinks)
     frame_interval = monitor.scenario.run.frame_interval
     iterator = iter(records)
-    collector = None
-    if lag is not None:
-        warm_up(monitor.scenario)
-        collector = LiveCollector()
+    collector = LiveCollector() if lag is not None else None
     try:
         while True:
             fetch = time.monotonic()

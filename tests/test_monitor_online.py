@@ -314,13 +314,12 @@ def test_live_collector_keeps_gc_off_the_frame_path_and_restores_it():
     from monitor.online import LiveCollector
 
     assert gc.isenabled()
-    c = LiveCollector()
-    c.frame_done()  # first frame: collect, freeze, automatic collection off
+    c = LiveCollector()  # objects so far frozen, automatic collection off
     assert not gc.isenabled() and gc.get_freeze_count() > 0
-    junk = []
-    junk.append(junk)  # a reference cycle
-    del junk
     for _ in range(LiveCollector.MIDDLE_EVERY):
+        junk = []
+        junk.append(junk)  # a reference cycle
+        del junk
         c.frame_done()  # young generation collected after each frame
     assert gc.get_count()[0] < 700
     c.close()
@@ -328,7 +327,7 @@ def test_live_collector_keeps_gc_off_the_frame_path_and_restores_it():
 
 
 def test_live_run_gives_the_same_events_and_restores_gc(log_path):
-    """With ``lag`` (live) run() warms up and keeps the collector off the frame path: the same
+    """With ``lag`` (live) run() keeps the collector off the frame path: the same
     events, and the collector is back as it was afterwards."""
     import gc
 
