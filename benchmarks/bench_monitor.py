@@ -355,12 +355,13 @@ def main() -> None:
     ap.add_argument("--exact-64", action="store_true", help="also the exact value at 64x (minutes)")
     ap.add_argument("--threads", type=int, default=1, help="--scale: threads for the sampled searches")
     ap.add_argument("--latency-only", action="store_true", help="only the live alarm latency")
-    ap.add_argument("--latency-variants", action="store_true",
-                    help="with --latency-only: also each latency fix undone in turn, same run")
+    ap.add_argument("--latency-variants", nargs="?", const=",".join(LATENCY_VARIANTS), default=None,
+                    help="with --latency-only: also each latency fix undone in turn, same run "
+                         f"(optionally the comma-separated order; default {','.join(LATENCY_VARIANTS)})")
     args = ap.parse_args()
     if args.latency_only:
         rows = []
-        for variant in (LATENCY_VARIANTS if args.latency_variants else ("now",)):
+        for variant in (args.latency_variants.split(",") if args.latency_variants else ("now",)):
             load = os.getloadavg()[0]
             rows.append({"load_average_1min": round(load, 2),
                          **latency(args.live_frames, args.live_frames * 2 // 3, args.pace, variant)})
