@@ -21,7 +21,15 @@ per-frame times. The test suite's independent
 reference (``monitor.metrics.networkx_metrics``, three all-pairs passes) is timed too, for
 information.
 
-Usage: ``python benchmarks/bench_monitor.py [--json] [--frames N] [--live-frames N] [--pace S]``
+Scale (``--scale``, issue 12): the whole pile of a slope 4x, 16x and 64x the paper's grains
+(:func:`monitor.synthetic.scaled_pile_frame`) as one region: ms per frame of the sampled
+estimator (wall and CPU, median over seeds), and its error against the exact value where the
+exact one is still feasible (4x and 16x: every node searched by the same kernel, which the
+tests check against igraph; 64x with ``--exact-64``, minutes), with the coverage of its stated
+error over the seeds. The paper-size exact path (igraph) is timed at 4x for comparison.
+
+Usage: ``python benchmarks/bench_monitor.py [--json] [--frames N] [--live-frames N] [--pace S]
+[--scale [--factors 4,16,64] [--seeds N] [--sources K] [--exact-64]]``
 """
 
 from __future__ import annotations
@@ -136,14 +144,113 @@ def speed(n_frames: int, nx_frames: int) -> dict:
     return out
 
 
-def latency(frames: int, crack: int, pace: float) -> dict:
+def scale(factors: list[int], seeds: int, sources: int | None, exact_64: bool, threads: int = 1) -> dict:
+    """Sampled shortest paths on big synthetic piles: ms per frame and error against exact."""
+    import igraph as ig
+
+    from monitor import sampled as S
+    from monitor.metrics import graph_metrics
+    from monitor.synthetic import scaled_pile_frame
+    from sim.scenario import load_scenario
+
+    k = sources if sources is not None else S.DEFAULT_SOURCES
+    s = load_scenario("paper")
+    out = {"sources": k, "threads": threads, "rows": []}
+    for f in factors:
+        fr = scaled_pile_frame(s, f, seed=0)
+        n = len(fr.particles)
+        e = np.column_stack((fr.contacts.i, fr.contacts.j)).astype(np.int64)
+        xy = np.column_stack((fr.particles.x, fr.particles.y))
+        S.sampled_metrics(n, e, k, 0, xy)  # compiled (cached) and warm
+        row = {"factor": f, "grains": n, "links": int(len(e)), "load_average_1min": round(os.getloadavg()[0], 2)}
+        wall, cpu, res = [], [], []
+        for seed in range(seeds):
+            t0, c0 = time.perf_counter(), time.process_time()
+            r = S.sampled_metrics(n, e, k, seed, xy, threads)
+            wall.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
+            res.append(r)
+        row["sampled_ms_per_frame"] = round(1e3 * float(np.median(wall)), 2)
+        row["sampled_cpu_ms_per_frame"] = round(1e3 * float(np.median(cpu)), 2)
+        row["searches"] = res[0].sources
+        row["stated_error_avg_shortest_path"] = round(float(np.mean([r.errors["avg_shortest_path"] for r in res])), 5)
+        row["stated_error_efficiency"] = round(float(np.mean([r.errors["efficiency"] for r in res])), 5)
+        if f <= 16 or exact_64:
+            ptr, idx, _ = S.csr(n, np.ascontiguousarray(e[:, 0]), np.ascontiguousarray(e[:, 1]))
+            _, sizes = S.components(ptr, idx)
+            c0 = time.process_time()
+            sd, si = S.bfs_sums(ptr, idx, np.arange(n, dtype=np.int64), os.cpu_count())
+            row["exact_cpu_s_all_sources"] = round(time.process_time() - c0, 2)
+            exact_l = float(sd.sum()) / float(np.sum(sizes * (sizes - 1.0)))
+            exact_e = float(si.sum()) / (n * (n - 1.0))
+            row["exact_avg_shortest_path"] = exact_l
+            for name, ex in (("avg_shortest_path", exact_l), ("efficiency", exact_e)):
+                err = np.array([getattr(r.metrics, name) / ex - 1 for r in res])
+                stated = np.array([r.errors[name] for r in res])
+                row[f"error_rms_{name}"] = round(float(np.sqrt(np.mean(err**2))), 5)
+                row[f"error_max_{name}"] = round(float(np.abs(err).max()), 5)
+                row[f"stated_error_covers_{name}"] = round(float(np.mean(np.abs(err) <= stated)), 3)
+        if f == 4:
+            t0 = time.perf_counter()
+            graph_metrics(ig.Graph(n=n, edges=e.tolist()))
+            row["exact_igraph_ms_per_frame"] = round(1e3 * (time.perf_counter() - t0), 1)
+        out["rows"].append(row)
+    return out
+
+
+#: The live monitor as ``slopewatch monitor LOG --follow --json`` runs it (the same calls), with
+#: one of issue 12's latency fixes undone for the variants (a monkeypatch in that process), to
+#: attribute the tail. It says "ready" on stderr once imported, before it waits for the file.
+_LIVE_MONITOR = """
+import gc, json, sys, time
+from sim.log import open_records, readers
+from monitor import online, sinks
+variant, path = sys.argv[1], sys.argv[2]
+if variant in ("poll_2ms", "as_before"):
+    readers.follow_log.__defaults__ = (0.002, None, None)
+class Untouched:  # the collector left as it is
+    def __init__(self): pass
+    def frame_done(self): pass
+    def close(self): pass
+if variant in ("gc_on", "as_before"):
+    online.LiveCollector = Untouched
+if variant not in ("no_warm_up", "as_before"):
+    online.prepare_live()  # as slopewatch monitor --follow does before it opens the log
+# where a frame's time goes: collector pauses, and per frame the wait+read+decode (fetch) and
+# the work up to the watched region's line (to_line), timed around the sink
+pauses, marks = [], []
+gc.callbacks.append(lambda phase, info: pauses.append((phase, time.perf_counter())))
+class Timed(sinks.JsonLinesSink):
+    def write(self, event):
+        super().write(event)
+        if event.type == "metrics" and event.region == "II":
+            marks.append(("line", event.frame, time.perf_counter()))
+real_events = online.Monitor._events
+def events(self, record):
+    marks.append(("start", getattr(record, "index", None), time.perf_counter()))
+    yield from real_events(self, record)
+online.Monitor._events = events
+print("ready", file=sys.stderr, flush=True)
+reader, scenario = open_records(path, follow=True)
+with reader:
+    online.run(reader, online.Monitor(scenario), [Timed(sys.stdout)], lag=online.LagMeter())
+gc_ms = [1e3 * (b[1] - a[1]) for a, b in zip(pauses, pauses[1:]) if a[0] == "start" and b[0] == "stop"]
+starts = {k: t for kind, k, t in marks if kind == "start"}
+work = [1e3 * (t - starts[k]) for kind, k, t in marks if kind == "line" and k in starts]
+print(json.dumps({"gc_pauses": len(gc_ms), "gc_pause_ms_max": max(gc_ms, default=0.0),
+                  "gc_pause_ms_total": sum(gc_ms), "work_to_line_ms": work}), file=sys.stderr, flush=True)
+"""
+LATENCY_VARIANTS = ("now", "poll_2ms", "gc_on", "no_warm_up", "as_before")
+
+
+def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
     root = Path(__file__).resolve().parents[1]
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "live.mcap"
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        mon = subprocess.Popen([sys.executable, "-m", "slopewatch", "monitor", str(path), "--follow", "--json"],
+        mon = subprocess.Popen([sys.executable, "-c", _LIVE_MONITOR, variant, str(path)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=root, env=env)
-        time.sleep(1.0)  # let the monitor import and start waiting for the file
+        mon.stderr.readline()  # "ready": imported, about to wait for the file
         writer = subprocess.Popen([sys.executable, "-m", "monitor.synthetic", str(path), str(pace), str(frames),
                                    str(crack)], stderr=subprocess.PIPE, text=True, cwd=root, env=env)
         line_at: dict[int, float] = {}
@@ -159,13 +266,23 @@ def latency(frames: int, crack: int, pace: float) -> dict:
             elif event["type"] == "lag":
                 print(f"monitor reported lag: {event}", file=sys.stderr)
         mon.wait(timeout=60)
+        inside = json.loads(mon.stderr.read().strip().splitlines()[-1])
         flushed = {}
         for line in writer.stderr:
             k, w = line.split()
             flushed[int(k)] = float(w)
         writer.wait(timeout=60)
     lat = np.array([(line_at[k] - flushed[k]) * 1e3 for k in sorted(flushed) if k in line_at])
+    work = np.array(inside["work_to_line_ms"])
     return {
+        "variant": variant,
+        # inside the monitor: record handed over -> region II's line written (decode excluded)
+        "work_to_line_ms_median": float(np.median(work)), "work_to_line_ms_p99": float(np.percentile(work, 99)),
+        "work_to_line_ms_max": float(work.max()),
+        "gc_pauses": inside["gc_pauses"], "gc_pause_ms_max": inside["gc_pause_ms_max"],
+        "alarm_latency_first_frame_ms": float(lat[0]),
+        "variant": variant,
+        "alarm_latency_first_frame_ms": float(lat[0]),
         "alarm_latency_median_ms": float(np.median(lat)),
         "alarm_latency_p99_ms": float(np.percentile(lat, 99)),
         "alarm_latency_max_ms": float(lat.max()),
@@ -231,7 +348,31 @@ def main() -> None:
     ap.add_argument("--live-frames", type=int, default=200)
     ap.add_argument("--pace", type=float, default=0.05, help="writer's wall seconds per frame")
     ap.add_argument("--no-false-alarms", action="store_true", help="skip the detector noise runs")
+    ap.add_argument("--scale", action="store_true", help="only the big-slope figures (sampled shortest paths)")
+    ap.add_argument("--factors", default="4,16,64")
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--sources", type=int, default=None)
+    ap.add_argument("--exact-64", action="store_true", help="also the exact value at 64x (minutes)")
+    ap.add_argument("--threads", type=int, default=1, help="--scale: threads for the sampled searches")
+    ap.add_argument("--latency-only", action="store_true", help="only the live alarm latency")
+    ap.add_argument("--latency-variants", nargs="?", const=",".join(LATENCY_VARIANTS), default=None,
+                    help="with --latency-only: also each latency fix undone in turn, same run "
+                         f"(optionally the comma-separated order; default {','.join(LATENCY_VARIANTS)})")
     args = ap.parse_args()
+    if args.latency_only:
+        rows = []
+        for variant in (args.latency_variants.split(",") if args.latency_variants else ("now",)):
+            load = os.getloadavg()[0]
+            rows.append({"load_average_1min": round(load, 2),
+                         **latency(args.live_frames, args.live_frames * 2 // 3, args.pace, variant)})
+            print(json.dumps(rows[-1]), flush=True)
+        return
+    if args.scale:
+        result = scale([int(f) for f in args.factors.split(",")], args.seeds, args.sources, args.exact_64,
+                       args.threads)
+        result["cpu_count"] = os.cpu_count()
+        print(json.dumps(result) if args.json else "\n".join(json.dumps(r) for r in result["rows"]))
+        return
     result = speed(args.frames, args.nx_frames)
     result.update(latency(args.live_frames, args.live_frames * 2 // 3, args.pace))
     if not args.no_false_alarms:

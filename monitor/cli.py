@@ -46,7 +46,7 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
     from sim.outputs import refuse_overwriting_inputs
 
     from .network import make_edge_rule
-    from .online import LagMeter, Monitor, MonitorError, run
+    from .online import LagMeter, Monitor, MonitorError, prepare_live, run
     from .sinks import JsonLinesSink, McapSink, ParquetSink, TextSink
     from .regions import RegionError, default_regions, load_regions
 
@@ -56,6 +56,8 @@ def monitor(log, follow, as_json, metrics_out, mcap_out, edge_rule, regions_file
         refuse_overwriting_inputs([metrics_out, mcap_out], [log, regions_file])
         rule = make_edge_rule(edge_rule)
         layout = load_regions(regions_file) if regions_file else None
+        if follow or log == "-":
+            prepare_live()  # while nothing waits: the first frame's latency is then like the rest
         reader, scenario = open_records(log, follow=follow, stdin=sys.stdin.buffer, stall_timeout=stall_timeout)
         with reader:
             layout = layout or default_regions(scenario)

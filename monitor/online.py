@@ -28,13 +28,14 @@ Examples
 
 from __future__ import annotations
 
+import gc
 import math
 import time
+import warnings
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import igraph as ig
 import numpy as np
 
 from sim.frame import BondBreak, BondCount, Frame, ProbeSample, RunEnd
@@ -42,7 +43,7 @@ from sim.scenario import Scenario
 
 from .detectors import DEFAULT_DETECTOR, DETECTORS, Detector
 from .events import AlarmEvent, Event, LagEvent, MetricsEvent, Summary
-from .metrics import METRIC_NAMES, NetworkMetrics, graph_metrics
+from .metrics import EXACT_MAX_NODES, METRIC_NAMES, NetworkMetrics, region_metrics
 from .network import DEFAULT_EDGE_RULE, EdgeRule, make_edge_rule
 from .regions import Membership, RegionLayout, default_regions
 
@@ -54,6 +55,10 @@ class MonitorError(ValueError):
     """The record stream or a monitor setting is invalid (one line saying which)."""
 
 
+class SampledPathsWarning(UserWarning):
+    """A region is big enough that its shortest paths are sampled, not exact (said once)."""
+
+
 # --- the monitor ---------------------------------------------------------------------------
 
 
@@ -63,6 +68,7 @@ class _RegionState:
     keys: np.ndarray | None = None
     members: np.ndarray | None = None
     metrics: NetworkMetrics | None = None
+    announced: bool = False
 
 
 class Monitor:
@@ -83,13 +89,23 @@ class Monitor:
     detector_factory : str or callable returning a Detector
         A registered detector name (:data:`monitor.detectors.DETECTORS`, default ``"jump"``:
         :class:`JumpDetector` with its defaults) or a callable, called once per watched series.
+    exact_max_nodes : int
+        Regions of more grains get sampled shortest paths (:func:`monitor.metrics.region_metrics`);
+        the choice is announced once per region as a :class:`SampledPathsWarning`.
+    path_sources : int, optional
+        Breadth-first searches per sampled region and frame (seed 0 every frame, so the same
+        frames give the same numbers and the sampling error moves slowly from frame to frame
+        instead of flickering).
     """
 
     def __init__(self, scenario: Scenario, edge_rule: str | EdgeRule = DEFAULT_EDGE_RULE,
                  regions: RegionLayout | None = None, membership: str = "initial",
                  watch: Iterable[tuple[str, str]] | None = None,
-                 detector_factory: str | Callable[[], Detector] = DEFAULT_DETECTOR):
+                 detector_factory: str | Callable[[], Detector] = DEFAULT_DETECTOR,
+                 exact_max_nodes: int = EXACT_MAX_NODES, path_sources: int | None = None):
         self.scenario = scenario
+        self.exact_max_nodes = int(exact_max_nodes)
+        self.path_sources = path_sources
         if isinstance(detector_factory, str):
             if detector_factory not in DETECTORS:
                 raise MonitorError(f"detector {detector_factory!r} is not one of {', '.join(DETECTORS)}")
@@ -165,7 +181,18 @@ class Monitor:
             local = np.full(mask.shape[0], -1, dtype=np.int64)
             local[members] = np.arange(len(members))
             edges = np.column_stack((local[ei[inside]], local[ej[inside]]))
-            state.metrics = graph_metrics(ig.Graph(n=len(members), edges=edges.tolist()))
+            xy = None
+            if len(members) > self.exact_max_nodes:
+                xy = np.column_stack((frame.particles.x[members], frame.particles.y[members]))
+            state.metrics, sampled = region_metrics(len(members), edges, xy, exact_max_nodes=self.exact_max_nodes,
+                                                    sources=self.path_sources)
+            if sampled is not None and not state.announced:
+                state.announced = True
+                warnings.warn(f"region {state.name}: {len(members)} grains > {self.exact_max_nodes}: shortest "
+                              f"paths sampled from {sampled.sources} seeded breadth-first searches per frame "
+                              f"(stated error of avg_shortest_path {sampled.errors['avg_shortest_path']:.2%}, "
+                              f"efficiency {sampled.errors['efficiency']:.2%}; monitor.sampled)",
+                              SampledPathsWarning, stacklevel=2)
             state.keys, state.members = rkeys, members
         return MetricsEvent(frame.t, frame.index, state.name, state.metrics, not unchanged)
 
@@ -285,6 +312,69 @@ class LagMeter:
         return None
 
 
+class LiveCollector:
+    """Python's garbage collector kept off the alarm's path while following a live log.
+
+    A cyclic collection runs when allocations pass a threshold, i.e. inside whatever frame
+    happens to cross it, and a full one walks every object of the process (a few ms with
+    numpy, igraph and pyarrow loaded, 100 ms on a busy machine): a latency tail. Live, the
+    objects that exist when following starts (modules, the monitor) are frozen out of
+    collection (``gc.freeze``, cheap; :func:`prepare_live` collects before that, while no frame
+    waits), automatic collection is off, and the young generation is collected after each
+    frame's events are out, the older ones every :attr:`MIDDLE_EVERY` and :attr:`FULL_EVERY`
+    frames (so garbage cycles are still freed). :meth:`close` restores the previous state.
+    """
+
+    MIDDLE_EVERY = 64
+    FULL_EVERY = 4096
+
+    def __init__(self):
+        self._was_enabled = gc.isenabled()
+        self._frames = 0
+        gc.freeze()
+        gc.disable()
+
+    def frame_done(self) -> None:
+        self._frames += 1
+        if self._frames % self.FULL_EVERY == 0:
+            gc.collect(2)
+        elif self._frames % self.MIDDLE_EVERY == 0:
+            gc.collect(1)
+        else:
+            gc.collect(0)
+
+    def close(self) -> None:
+        gc.unfreeze()
+        if self._was_enabled:
+            gc.enable()
+
+
+def prepare_live(scenario: Scenario | None = None) -> None:
+    """Before following a live log (while no frame waits): :func:`warm_up` on ``scenario``
+    (default: the built-in paper scenario) and one full garbage collection."""
+    if scenario is None:
+        from sim.scenario import load_scenario
+
+        scenario = load_scenario("paper")
+    warm_up(scenario)
+    gc.collect()
+
+
+def warm_up(scenario: Scenario) -> None:
+    """Run the frame path once on a small synthetic frame (decode, edges, regions, metrics) so
+    that the first real frame of a live log does not pay for first calls into igraph, pyarrow's
+    codecs and numpy (measured: the first frames took 40-110 ms against ~10 ms later)."""
+    from sim.log.format import decode_frame, encode_frame
+
+    from .synthetic import hex_pile_frame
+
+    try:
+        frame = hex_pile_frame(scenario, n_particles=60, contacts=120)
+        Monitor(scenario).process(decode_frame(encode_frame(frame), "warm-up"))
+    except (ValueError, MonitorError):  # an outline the stand-in pile does not fit: no warm-up
+        pass
+
+
 def run(records: Iterable, monitor: Monitor, sinks: Iterable["Sink"] = (),
         lag: LagMeter | None = None) -> Summary:
     """Feed every record to the monitor, every event to every sink; return the summary.
@@ -292,11 +382,14 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable["Sink"] = (),
     The summary is written to the sinks and the sinks are closed at the end, also when the
     records end early (a crashed or truncated log) or a sink fails. With ``lag``, the time
     spent waiting for each record is measured and lag events are added (wall-clock only:
-    metrics, alarms and summary never depend on it).
+    metrics, alarms and summary never depend on it). Live (with ``lag``) the garbage collector
+    is kept off the alarm's path (:class:`LiveCollector`); call :func:`prepare_live` before
+    waiting for the log so the first frame does not pay for first calls and a full collection.
     """
     sinks = list(sinks)
     frame_interval = monitor.scenario.run.frame_interval
     iterator = iter(records)
+    collector = LiveCollector() if lag is not None else None
     try:
         while True:
             fetch = time.monotonic()
@@ -315,10 +408,14 @@ def run(records: Iterable, monitor: Monitor, sinks: Iterable["Sink"] = (),
                 if late is not None:
                     for sink in sinks:
                         sink.write(late)
+                collector.frame_done()
         summary = monitor.summary()
         for sink in sinks:
             sink.write(summary)
         return summary
     finally:
+        if collector is not None:
+            collector.close()
         for sink in sinks:
             sink.close()
+

@@ -28,7 +28,7 @@ from sim.frame import Frame
 from sim.log import LogFormatError, LogWarning, open_log, read_stream, recover_log
 from sim.scenario import Scenario, ScenarioError, load_scenario, scenario_from_toml, scenario_toml
 
-from .log_samples import make_records, write_log
+from .log_samples import as_v2, make_records, write_log
 
 SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                       HealthCheck.too_slow])
@@ -210,7 +210,7 @@ def log_bytes(tmp_path_factory) -> bytes:
     return path.read_bytes()
 
 
-WRITTEN = {r.index: r for r in RECORDS if isinstance(r, Frame)}
+WRITTEN = {r.index: as_v2(r) for r in RECORDS if isinstance(r, Frame)}  # as a version-2 log stores them
 
 
 def _same_frame(f: Frame) -> bool:
