@@ -132,5 +132,6 @@ def test_probe_channel_follows_the_scenario_mode(quick_pile, tmp_path):
         run_scenario(s, out, pile=quick_pile)
         probe = [r for r in read_records(out) if isinstance(r, ProbeSample)]
         series = replay_log(out).probe_series[mode]
-        assert np.allclose([p.vy for p in probe], series.vy, rtol=0, atol=1e-15)
+        # the simulator averages float64 velocities, replay the float32 ones a version-2 log stores
+        assert np.allclose([p.vy for p in probe], series.vy, rtol=1e-6, atol=1e-9)
         assert [p.n for p in probe] == list(series.n)
