@@ -192,7 +192,7 @@ def drop_lattice(scenario: Scenario, rng: np.random.Generator, y_start: float,
 # --- cache keys ------------------------------------------------------------------------------
 
 #: The modules whose source decides the pile: the engine and its kernels, the scenario, this.
-_PHYSICS_SOURCES = ("engine.py", "scenario.py", "packing.py", "kernels/**/*.py")
+_PHYSICS_SOURCES = ("engine.py", "scenario.py", "scenario_toml.py", "packing.py", "kernels/**/*.py")
 
 
 @functools.lru_cache(maxsize=1)

@@ -1,4 +1,4 @@
-"""Scenarios: every parameter of a slope-loading run, read from TOML.
+"""Scenarios: every parameter of a slope-loading run, SI (read from TOML by :mod:`sim.scenario_toml`).
 
 A scenario file uses millimetres and engineering units in its key names (``width_mm``,
 ``shear_modulus_mpa``, ``normal_stiffness_gn_m3``); :func:`load_scenario` converts them to the
@@ -27,23 +27,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field, fields, replace
-from importlib import resources
-from pathlib import Path
 from typing import Any, Iterator
 
 
 
-def builtin_scenarios() -> tuple[str, ...]:
-    """Names of the built-in scenarios: every ``sim/scenarios/<name>.toml`` (a new scenario is
-    one file there)."""
-    folder = resources.files("sim").joinpath("scenarios")
-    return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml")))
-
 #: The paper's four plate positions (section 3.1), x of the plate centre in mm.
 PAPER_PLATE_POSITIONS_MM = {"A": -52.5, "B": -62.5, "C": -72.5, "D": -82.5}
-
 
 #: how probe E picks its grains (see :class:`ProbeE`)
 PROBE_E_MODES = ("followed", "bin")
@@ -501,63 +491,6 @@ def _from_json(value: Any, f: dataclasses.Field, where: str) -> Any:
     return _number(value, where)
 
 
-# --- TOML -> SI ---------------------------------------------------------------------------
-# Each TOML key maps to (section field, factor to SI). Keys carry their unit in their name.
-_MM = 1e-3
-_TOML_KEYS: dict[str, dict[str, tuple[str, float]]] = {
-    "box": {"width_mm": ("width", _MM), "height_mm": ("height", _MM)},
-    "pile": {
-        "particle_diameter_mm": ("particle_diameter", _MM),
-        "diameter_spread": ("diameter_spread", 1.0),
-        "height_mm": ("height", _MM),
-        "crest_x_mm": ("crest_x", _MM),
-        "slope_angle_deg": ("slope_angle_deg", 1.0),
-        "fixed_boundary_mm": ("fixed_boundary", _MM),
-        "bond_gap_mm": ("bond_gap", _MM),
-    },
-    "material": {
-        "density_kg_m3": ("density", 1.0),
-        "shear_modulus_mpa": ("shear_modulus", 1e6),
-        "poisson_ratio": ("poisson_ratio", 1.0),
-        "friction": ("friction", 1.0),
-        "rolling_friction": ("rolling_friction", 1.0),
-        "restitution": ("restitution", 1.0),
-        "wall_friction": ("wall_friction", 1.0),
-    },
-    "bond": {
-        "normal_stiffness_gn_m3": ("normal_stiffness", 1e9),
-        "tangential_stiffness_gn_m3": ("tangential_stiffness", 1e9),
-        "normal_strength_mpa": ("normal_strength", 1e6),
-        "shear_strength_mpa": ("shear_strength", 1e6),
-        "radius_mm": ("radius", _MM),
-        "stiffness_scale": ("stiffness_scale", 1.0),
-        "strength_scale": ("strength_scale", 1.0),
-        "damping": ("damping", 1.0),
-        "softening": ("softening", 1.0),
-    },
-    "plate": {
-        "width_mm": ("width", _MM),
-        "speed_mm_s": ("speed", _MM),
-        "load_duration_s": ("load_duration", 1.0),
-        "start_gap_mm": ("start_gap", _MM),
-    },
-    "probe_e": {"x_mm": ("x", _MM), "y_mm": ("y", _MM), "radius_mm": ("radius", _MM)},
-    "packing": {
-        "settle_time_s": ("settle_time", 1.0),
-        "rest_time_s": ("rest_time", 1.0),
-        "rest_speed_mm_s": ("rest_speed", _MM),
-    },
-    "run": {
-        "duration_s": ("duration", 1.0),
-        "frame_interval_s": ("frame_interval", 1.0),
-        "dt_s": ("dt", 1.0),
-        "dt_safety": ("dt_safety", 1.0),
-        "gravity_m_s2": ("gravity", 1.0),
-    },
-}
-_TOP_KEYS = {"name", "seed", "strength_reduction", "description"}
-
-
 def _number(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ScenarioError(f"{where} must be a finite number, got {value!r}")
@@ -572,135 +505,6 @@ def _name_plate(plate: Plate, position: str, where: str) -> Plate:
     return replace(plate, position=key, x=plate.positions[key])
 
 
-def plate_override(text: str | None) -> dict[str, Any]:
-    """The ``with_overrides`` keywords of a user's plate text: a name (``"B"``) or x in mm.
-
-    Examples
-    --------
-    >>> plate_override("b"), plate_override("-70")
-    ({'plate_position': 'B'}, {'plate_x': -0.07})
-    >>> plate_override(None)
-    {}
-    """
-    if text is None:
-        return {}
-    try:
-        return {"plate_x": float(text) * _MM}
-    except ValueError:
-        return {"plate_position": str(text).strip().upper()}
-
-
-def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenario:
-    """Build a :class:`Scenario` from parsed TOML (mm/engineering units in key names)."""
-    unknown = set(data) - _TOP_KEYS - set(_TOML_KEYS)
-    if unknown:
-        raise ScenarioError(f"{source}: unknown key(s) {', '.join(sorted(unknown))}")
-    defaults = Scenario()
-    sections: dict[str, Any] = {}
-    for sec, keymap in _TOML_KEYS.items():
-        table = data.get(sec, {})
-        if not isinstance(table, dict):
-            raise ScenarioError(f"{source}: [{sec}] must be a table")
-        allowed = set(keymap) | ({"position", "x_mm", "positions_mm"} if sec == "plate" else set()) \
-            | ({"mode"} if sec == "probe_e" else set())
-        bad = set(table) - allowed
-        if bad:
-            raise ScenarioError(f"{source}: unknown key(s) in [{sec}]: {', '.join(sorted(bad))}")
-        kwargs = {}
-        for key, (name, factor) in keymap.items():
-            if key in table:
-                kwargs[name] = _number(table[key], f"{source}: {sec}.{key}") * factor
-        section = replace(getattr(defaults, sec), **kwargs)
-        if sec == "probe_e" and "mode" in table:
-            section = replace(section, mode=str(table["mode"]))
-        if sec == "plate":
-            if "positions_mm" in table:
-                pos = table["positions_mm"]
-                if not isinstance(pos, dict) or not pos:
-                    raise ScenarioError(f"{source}: plate.positions_mm must be a table of name = x_mm")
-                upper = [str(k).upper() for k in pos]
-                clash = sorted({k for k in pos if upper.count(str(k).upper()) > 1})
-                if clash:
-                    raise ScenarioError(f"{source}: plate.positions_mm names {', '.join(clash)} are the same "
-                                        "position (names are not case-sensitive)")
-                section = replace(section, positions={
-                    str(k).upper(): _number(v, f"{source}: plate.positions_mm.{k}") * _MM for k, v in pos.items()})
-            if "x_mm" in table and "position" in table:
-                raise ScenarioError(f"{source}: give plate.position or plate.x_mm, not both")
-            if "x_mm" in table:
-                section = replace(section, position=None, x=_number(table["x_mm"], f"{source}: plate.x_mm") * _MM)
-            else:
-                text = str(table.get("position", section.position or "B"))
-                at = plate_override(text)
-                section = (replace(section, position=None, x=at["plate_x"]) if "plate_x" in at
-                           else _name_plate(section, text, f"{source}: plate.position"))
-        sections[sec] = section
-    top = {}
-    if "name" in data:
-        top["name"] = str(data["name"])
-    if "seed" in data:
-        seed = data["seed"]
-        if isinstance(seed, bool) or not isinstance(seed, int):
-            raise ScenarioError(f"{source}: seed must be an integer, got {seed!r}")
-        top["seed"] = seed
-    if "strength_reduction" in data:
-        top["strength_reduction"] = _number(data["strength_reduction"], f"{source}: strength_reduction")
-    scenario = Scenario(**top, **sections)
-    scenario.validate(source)
-    return scenario
-
-
-def read_toml(path: str | Path, error: type[Exception] = ScenarioError, what: str = "file",
-              allowed: set[str] | None = None) -> dict[str, Any]:
-    """Parse a TOML file; a missing, unreadable or malformed file, or (with ``allowed``) a
-    top-level key not in ``allowed``, raises ``error`` with one line naming the file
-    (``what`` says what kind of file it should have been)."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise error(f"{path}: no such {what}") from None
-    except OSError as exc:
-        raise error(f"{path}: cannot read ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise error(f"{path}: invalid TOML ({exc})") from None
-    except UnicodeDecodeError as exc:
-        raise error(f"{path}: not UTF-8 text (byte {exc.start}); TOML files must be UTF-8") from None
-    unknown = set(data) - allowed if allowed is not None else set()
-    if unknown:
-        raise error(f"{path}: unknown key(s) {', '.join(sorted(unknown))} "
-                    f"(a {what} has {', '.join(sorted(allowed))})")
-    return data
-
-
-def scenario_toml(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
-    """The parsed TOML of a built-in scenario or a file, and a name for it in messages.
-
-    For tools that change TOML keys before building the scenario (sweeps).
-    """
-    builtins = builtin_scenarios()
-    if str(name_or_path) in builtins:
-        text = resources.files("sim").joinpath("scenarios", f"{name_or_path}.toml").read_text()
-        source = f"built-in scenario {name_or_path!r}"
-        try:
-            return tomllib.loads(text), source
-        except tomllib.TOMLDecodeError as exc:  # pragma: no cover - the built-ins are tested
-            raise ScenarioError(f"{source}: invalid TOML ({exc})") from None
-    what = f"scenario file (built-ins: {', '.join(builtins)})"
-    data = read_toml(name_or_path, ScenarioError, what)
-    missing = [sec for sec in REQUIRED_SECTIONS if sec not in data]
-    if missing:
-        raise ScenarioError(f"{name_or_path}: a scenario file needs the section(s) "
-                            f"{', '.join(f'[{m}]' for m in missing)} (see sim/scenarios/quick.toml)")
-    return data, str(Path(name_or_path))
-
-
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a built-in scenario (:func:`builtin_scenarios`: ``"paper"``, ``"quick"``) or a TOML file.
-
-    Raises
-    ------
-    ScenarioError
-        One line naming the file and the bad key or value.
-    """
-    return scenario_from_toml(*scenario_toml(name_or_path))
+# the TOML layer (files in engineering units -> the SI dataclasses above), re-exported here
+from .scenario_toml import (  # noqa: E402,F401
+    builtin_scenarios, load_scenario, plate_override, read_toml, scenario_from_toml, scenario_toml)
