@@ -6,5 +6,6 @@
 * :mod:`.figures` -- figure panels, each drawing into an ``ax``;
 * :mod:`.report` -- every figure set (one run, comparisons, demo, srm, sweep);
 * :mod:`.studies` -- validate, srm, sweep and their batch plumbing;
+* :mod:`.views` -- ParaView (VTK) and Foxglove (MCAP scene) views of a log, the ``log export``/``view`` commands;
 * :mod:`.cli` -- the ``replay`` command.
 """

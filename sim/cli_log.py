@@ -1,4 +1,8 @@
-"""``slopewatch log``: inspect, export and recover frame logs (thin wrappers over :mod:`sim.log`).
+"""``slopewatch log``: the sim-level log commands (info, recover, from-liggghts) over :mod:`sim.log`.
+
+The commands that see a run through the monitor's regions (``export``, ``view``) live in
+:mod:`replay.views.cli`, which adds them to this group for the front door: ``sim`` never
+imports ``monitor`` or ``replay``.
 
 Library errors become one-line messages and truncation warnings one stderr line each
 (:func:`sim.cli_options.cli_errors`).
@@ -7,7 +11,6 @@ Library errors become one-line messages and truncation warnings one stderr line 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -66,29 +69,6 @@ def info(log_path: Path, as_json: bool) -> None:
         lines.append(f"  {topic:<14} {ch['messages']:>8} messages  ({ch['message_encoding']}, "
                      f"schema {ch['schema_name']} [{ch['schema_encoding']}])")
     click.echo("\n".join(lines))
-
-
-@log.command()
-@click.argument("log_path", metavar="LOG", type=_LOG)
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for particles.parquet and contacts.parquet (created if missing).")
-@click.option("--every", default=1, show_default=True, type=click.IntRange(min=1),
-              help="Keep every N-th frame.")
-def export(log_path: Path, out_dir: Path, every: int) -> None:
-    """Export the frames as two Parquet tables (SI units) for pandas, polars or DuckDB.
-
-    particles.parquet: frame, t, id, x, y, vx, vy, omega, radius.
-    contacts.parquet: frame, t, i, j, fn, fn_contact, fn_bond, ft, bonded.
-    """
-    with cli_errors():
-        from sim.log import export_parquet, open_log
-
-        with open_log(log_path) as lf:
-            with click.progressbar(length=lf.frame_count, label="exporting frames",
-                                   file=sys.stderr) as bar:
-                result = export_parquet(lf, out_dir, every=every, progress=bar.update)
-    click.echo(f"wrote {result['particles']} ({result['particle_rows']} rows) and "
-               f"{result['contacts']} ({result['contact_rows']} rows) from {result['frames']} frames")
 
 
 @log.command()

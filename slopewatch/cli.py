@@ -21,7 +21,7 @@ from . import __version__
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("slopewatch.cli:demo", "Run the built-in demo: simulate a slope, monitor it live, alarm."),
     "sim": ("sim.cli:sim", "Build slope piles and run the DEM (publishes a frame log)."),
-    "log": ("sim.cli_log:log", "Inspect, export and recover frame logs."),
+    "log": ("replay.views.cli:log", "Inspect, export, view, recover and convert frame logs."),
     "monitor": ("monitor.cli:monitor", "Follow a frame log and raise the instability alarm."),
     "replay": ("replay.cli:replay", "Replay a finished or crashed log through the monitor."),
     "validate": ("replay.studies.cli:validate", "Check the alarm against the E velocity peak for A-D."),

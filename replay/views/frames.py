@@ -1,0 +1,66 @@
+"""A frame as the views draw it: positions, velocities, displacement and region per grain.
+
+Displacement is measured from the grain's position in the first frame of the log (not the
+first frame kept by ``every``), so it is the same whatever ``every`` is. Regions are the
+monitor's (:func:`monitor.regions.default_regions` of the log's scenario, unless a layout is
+given), with membership fixed at the first frame, as the monitor counts them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from monitor.regions import Membership, RegionLayout
+from sim.frame import Frame
+
+
+@dataclass(frozen=True)
+class FrameView:
+    """One frame with the per-grain fields the views colour by.
+
+    Attributes
+    ----------
+    frame : Frame
+    displacement : (N, 2) float64, m
+        Position minus the grain's position in the log's first frame (0 for a new grain).
+    region : (N,) int32
+        Index into ``layout.names`` of the grain's region, -1 if in none.
+    """
+
+    frame: Frame
+    displacement: np.ndarray
+    region: np.ndarray
+
+    @property
+    def speed(self) -> np.ndarray:
+        """``(N,)`` float64, m/s."""
+        p = self.frame.particles
+        return np.hypot(p.vx, p.vy)
+
+
+def frame_views(frames: Iterable[Frame], layout: RegionLayout, every: int = 1) -> Iterator[FrameView]:
+    """Every ``every``-th frame (the 1st, the ``every+1``-th, ...) as a :class:`FrameView`."""
+    if every < 1:
+        raise ValueError(f"every must be >= 1, got {every}")
+    membership = Membership(layout, "initial")
+    origin: np.ndarray | None = None  # (max_id + 1, 2) first-frame positions by id
+    for n, frame in enumerate(frames):
+        p = frame.particles
+        ids = p.id.astype(np.int64)
+        masks = membership.masks(ids, p.x, p.y)  # first call fixes membership
+        if origin is None:
+            origin = np.full((int(ids.max()) + 1 if len(ids) else 0, 2), np.nan)
+            origin[ids] = np.column_stack((p.x, p.y))
+        if n % every:
+            continue
+        xy = np.column_stack((p.x, p.y))
+        start = np.full_like(xy, np.nan)
+        known = ids < len(origin)
+        start[known] = origin[ids[known]]
+        disp = np.where(np.isnan(start), 0.0, xy - start)
+        in_any = masks[:, ids].any(axis=0)
+        region = np.where(in_any, masks[:, ids].argmax(axis=0), -1).astype(np.int32)
+        yield FrameView(frame, disp, region)
