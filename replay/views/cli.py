@@ -72,6 +72,44 @@ def export(log_path: Path, out_dir: Path | None, vtk_dir: Path | None, every: in
             click.echo(msg)
 
 
+@click.command()
+@click.argument("log_path", metavar="LOG", type=_LOG)
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="The view: an MCAP file Foxglove opens (overwritten).")
+@_every_option
+@click.option("--colour", "colour_by", type=click.Choice(["speed", "displacement"]), default="speed",
+              show_default=True, help="What the grains are coloured by.")
+@_regions_option
+def view(log_path: Path, out_path: Path, every: int, colour_by: str, regions_file: str | None) -> None:
+    """Write a Foxglove view of LOG: the slope as a 3D scene, the metrics and the alarm as plots.
+
+    A scene for every N-th frame (grains coloured by speed or displacement, force chains by
+    normal force, the plate, probe E, the alarm as a text marker); every frame's region
+    metrics (/metrics/<region>), alarm state (/alarm), probe E (/probe_e) and plate (/plate).
+    Open OUT in Foxglove with the layout docs/foxglove-layout.json. Needs the [view] extra.
+    """
+    with cli_errors():
+        try:
+            import foxglove  # noqa: F401
+        except ImportError:
+            raise click.ClickException("log view needs foxglove-sdk: pip install 'slopewatch[view]'") from None
+        from monitor.online import Monitor
+        from sim.log import open_log
+        from sim.scenario import Scenario
+
+        from .foxglove import write_view
+
+        with open_log(log_path) as lf:
+            scenario = Scenario.from_dict(lf.scenario)
+            monitor = Monitor(scenario, regions=_layout(regions_file, lf.scenario))
+            with click.progressbar(length=lf.frame_count, label="writing the view", file=sys.stderr) as bar:
+                r = write_view(lf.records(), scenario, out_path, every=every, colour_by=colour_by,
+                               monitor=monitor, progress=bar.update)
+    alarm = "no alarm" if r["alarm_time_s"] is None else f"alarm at {r['alarm_time_s']:.4f} s"
+    click.echo(f"wrote {r['path']}: {r['scenes']} scenes of {r['frames']} frames, {alarm}, "
+               f"{r['bytes'] / 1e6:.1f} MB in {r['seconds']:.1f} s")
+
+
 #: The ``slopewatch log`` group of the front door.
 log = click.Group(name=_sim_log.name, help=_sim_log.help,
-                  commands={**_sim_log.commands, "export": export})
+                  commands={**_sim_log.commands, "export": export, "view": view})

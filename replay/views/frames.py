@@ -41,26 +41,45 @@ class FrameView:
         return np.hypot(p.vx, p.vy)
 
 
+class GrainTracker:
+    """Turns each frame of a log, in order, into a :class:`FrameView`.
+
+    It must see every frame from the first (that fixes the displacement origin and the
+    region membership), whether or not the caller keeps the view.
+
+    Parameters
+    ----------
+    layout : RegionLayout
+    """
+
+    def __init__(self, layout: RegionLayout):
+        self.layout = layout
+        self._membership = Membership(layout, "initial")
+        self._origin: np.ndarray | None = None  # (max_id + 1, 2) first-frame positions by id, m
+
+    def view(self, frame: Frame) -> FrameView:
+        p = frame.particles
+        ids = p.id.astype(np.int64)
+        masks = self._membership.masks(ids, p.x, p.y)  # the first call fixes membership
+        xy = np.column_stack((p.x, p.y))
+        if self._origin is None:
+            self._origin = np.full((int(ids.max()) + 1 if len(ids) else 0, 2), np.nan)
+            self._origin[ids] = xy
+        start = np.full_like(xy, np.nan)
+        known = ids < len(self._origin)
+        start[known] = self._origin[ids[known]]
+        disp = np.where(np.isnan(start), 0.0, xy - start)
+        inside = masks[:, ids]
+        region = np.where(inside.any(axis=0), inside.argmax(axis=0), -1).astype(np.int32)
+        return FrameView(frame, disp, region)
+
+
 def frame_views(frames: Iterable[Frame], layout: RegionLayout, every: int = 1) -> Iterator[FrameView]:
     """Every ``every``-th frame (the 1st, the ``every+1``-th, ...) as a :class:`FrameView`."""
     if every < 1:
         raise ValueError(f"every must be >= 1, got {every}")
-    membership = Membership(layout, "initial")
-    origin: np.ndarray | None = None  # (max_id + 1, 2) first-frame positions by id
+    tracker = GrainTracker(layout)
     for n, frame in enumerate(frames):
-        p = frame.particles
-        ids = p.id.astype(np.int64)
-        masks = membership.masks(ids, p.x, p.y)  # first call fixes membership
-        if origin is None:
-            origin = np.full((int(ids.max()) + 1 if len(ids) else 0, 2), np.nan)
-            origin[ids] = np.column_stack((p.x, p.y))
-        if n % every:
-            continue
-        xy = np.column_stack((p.x, p.y))
-        start = np.full_like(xy, np.nan)
-        known = ids < len(origin)
-        start[known] = origin[ids[known]]
-        disp = np.where(np.isnan(start), 0.0, xy - start)
-        in_any = masks[:, ids].any(axis=0)
-        region = np.where(in_any, masks[:, ids].argmax(axis=0), -1).astype(np.int32)
-        yield FrameView(frame, disp, region)
+        view = tracker.view(frame)
+        if n % every == 0:
+            yield view
