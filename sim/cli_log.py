@@ -82,3 +82,37 @@ def recover(log_path: Path, out: Path) -> None:
         result = recover_log(log_path, out)
     note = " (added an end-of-run marker with status error)" if result["added_run_end"] else ""
     click.echo(f"wrote {out}: {result['frames']} frames{note}")
+
+
+@log.command("from-liggghts")
+@click.argument("dump_dir", metavar="DUMP_DIR", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--timestep", type=click.FloatRange(min=0, min_open=True), required=True,
+              help="LIGGGHTS's timestep, s (t = step x timestep).")
+@click.option("--out", "out", required=True, type=_LOG, help="The frame log to write (MCAP).")
+@click.option("--follow", is_flag=True,
+              help="Convert dumps as LIGGGHTS writes them; a dump is complete once a later one exists "
+                   "or the run has ended (no new dump or log.liggghts line for --idle seconds).")
+@click.option("--idle", type=click.FloatRange(min=0), default=30.0, show_default=True,
+              help="With --follow: seconds without a new dump after which the run counts as ended.")
+@click.option("--atoms", default="atoms.*.dump", show_default=True,
+              help="Glob of the atom dumps (dump custom id x y z vx vy vz omegax omegay omegaz radius).")
+@click.option("--pairs", default="pairs.*.dump", show_default=True,
+              help="Glob of the pair dumps (dump local of compute pair/gran/local id pos force).")
+@click.option("--plane", type=click.Choice(["xz", "xy"]), default="xz", show_default=True,
+              help="The vertical plane of the slope: slopewatch (x, y) = LIGGGHTS (x, z) or (x, y).")
+@click.option("--scenario", default=None, metavar="NAME|FILE",
+              help="Geometry for the regions and probe E (default: inferred from the first frame's pile).")
+def from_liggghts(dump_dir: Path, timestep: float, out: Path, follow: bool, idle: float, atoms: str,
+                  pairs: str, plane: str, scenario: str | None) -> None:
+    """Convert LIGGGHTS 3.8 dumps in DUMP_DIR into a frame log, offline or as they appear.
+
+    Then `slopewatch monitor LOG [--follow]` watches it like a slopewatch run.
+    """
+    with cli_errors():
+        from .bridges.liggghts import write_log
+        from .scenario import load_scenario
+
+        geometry = load_scenario(scenario) if scenario else None
+        n = write_log(dump_dir, out, geometry, timestep=timestep, atoms=atoms, pairs=pairs,
+                      plane=plane, follow=follow, idle=idle)
+    click.echo(f"wrote {out}: {n} frames")
