@@ -19,8 +19,9 @@ Channels (log time = simulated time t, ns from 0):
 The metrics and the alarm are the monitor's (:class:`monitor.online.Monitor` over every frame,
 whatever ``every`` is). Positions are the log's (x, y) in m with z = 0; the scene's frame is
 ``slope``. Why foxglove-sdk rather than hand-written JSON schemas: its SceneUpdate is the
-protobuf message Foxglove's 3D panel reads natively, about a third of the JSON size for a
-frame of spheres, and the SDK writes the MCAP itself, so this module does not import ``mcap``
+typed protobuf message Foxglove's 3D panel reads natively (a misspelt field in hand-written
+JSON is silently ignored by the panel; here it is an error when the view is written), and the
+SDK writes the MCAP itself, so this module does not import ``mcap``
 (only ``sim/log`` does). ``docs/foxglove-layout.json`` arranges the panels.
 """
 
