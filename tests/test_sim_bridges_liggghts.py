@@ -282,3 +282,34 @@ def test_a_liggghts_run_converts_and_its_metrics_equal_networkx(tmp_path):
         want = networkx_from_dumps(tmp_path, rule)
         assert any(w["edges"] for w in want)
         _same_metrics(monitored(log, rule), want, 1e-6)
+
+
+@pytest.mark.skipif(LIGGGHTS is None, reason="LIGGGHTS is not installed (Debian: apt-get install liggghts)")
+def test_a_running_liggghts_simulation_is_followed_live(tmp_path, quick_pile, cli_cache):
+    """The example input on the quick pile, 0.02 s of loading (a few seconds of LIGGGHTS): the
+    bridge follows the dumps while LIGGGHTS writes them and ends when the run has gone idle."""
+    import os
+    import sys
+
+    root = Path(__file__).parents[1]
+    run = tmp_path / "run"
+    out = subprocess.run([sys.executable, str(root / "examples" / "liggghts" / "make_input.py"), "--scenario",
+                          "quick", "--plate", "B", "--out", str(run), "--duration", "0.02", "--settle", "0.005"],
+                         check=True, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(root), "NUMBA_NUM_THREADS": "1"})
+    timestep = float(out.stdout.split("--timestep ")[1].split()[0])
+    with open(run / "liggghts.out", "wb") as screen:
+        proc = subprocess.Popen([LIGGGHTS, "-in", "in.slope"], cwd=run, stdout=screen, stderr=subprocess.STDOUT)
+        seen: list[float] = []
+        try:
+            n = write_log(run, tmp_path / "live.mcap", load_scenario("quick"), timestep=timestep, follow=True,
+                          idle=2.0, poll=0.05, on_frame=lambda f: seen.append(time.monotonic()))
+        finally:
+            proc.wait(timeout=300)
+    assert proc.returncode == 0
+    dumps = len(list(run.glob("atoms.*.dump")))
+    assert n == dumps == 21
+    with open_log(tmp_path / "live.mcap") as lf:
+        assert lf.finished and lf.frame_count == dumps
+    # frames went out as LIGGGHTS wrote them, not all at once at the end
+    assert seen[-1] - seen[0] > 0.5
