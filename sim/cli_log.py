@@ -23,7 +23,7 @@ _LOG = click.Path(dir_okay=False, path_type=Path)
 
 @click.group(name="log")
 def log() -> None:
-    """Inspect, export and recover frame logs (MCAP files written by the simulator)."""
+    """Inspect, export, view, recover and convert frame logs (MCAP files written by the simulator)."""
 
 
 def _mm(value: Any) -> str:
