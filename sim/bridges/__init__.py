@@ -8,4 +8,9 @@ other code's files with that code's own reader, converts to SI and to the record
 :mod:`sim.frame` (contacts as pairs ``i < j`` with ``fn = fn_contact + fn_bond``, N), and
 writes them in time order. The scenario gives the geometry the monitor's regions come from.
 :func:`monitor.synthetic.write_crack_log` is a worked example of a writer that is not the DEM.
+
+Bridges here:
+
+* :mod:`.liggghts` -- LIGGGHTS 3.8 atom and pair dumps, offline or followed while the run
+  writes them (``slopewatch log from-liggghts``; ``examples/liggghts/`` has an input).
 """
