@@ -75,7 +75,21 @@ class GrainTracker:
 
 
 def frame_views(frames: Iterable[Frame], layout: RegionLayout, every: int = 1) -> Iterator[FrameView]:
-    """Every ``every``-th frame (the 1st, the ``every+1``-th, ...) as a :class:`FrameView`."""
+    """Every ``every``-th frame (the 1st, the ``every+1``-th, ...) as a :class:`FrameView`.
+
+    Examples
+    --------
+    >>> from monitor.regions import default_regions
+    >>> from monitor.synthetic import crack_run
+    >>> from sim.scenario import load_scenario
+    >>> s = load_scenario("paper")
+    >>> frames = [r for r in crack_run(s, frames=4, crack_frame=2) if type(r).__name__ == "Frame"]
+    >>> views = list(frame_views(frames, default_regions(s), every=2))
+    >>> [v.frame.index for v in views], float(abs(views[-1].displacement).max())
+    ([0, 2], 0.0)
+    >>> sorted(set(views[0].region.tolist())) == list(range(5))   # every grain in one of I-V
+    True
+    """
     if every < 1:
         raise ValueError(f"every must be >= 1, got {every}")
     tracker = GrainTracker(layout)
