@@ -1,4 +1,8 @@
-"""``slopewatch log``: inspect, export and recover frame logs (thin wrappers over :mod:`sim.log`).
+"""``slopewatch log``: the sim-level log commands (info, recover, from-liggghts) over :mod:`sim.log`.
+
+The commands that see a run through the monitor's regions (``export``, ``view``) live in
+:mod:`replay.views.cli`, which adds them to this group for the front door: ``sim`` never
+imports ``monitor`` or ``replay``.
 
 Library errors become one-line messages and truncation warnings one stderr line each
 (:func:`sim.cli_options.cli_errors`).
@@ -7,7 +11,6 @@ Library errors become one-line messages and truncation warnings one stderr line 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +23,7 @@ _LOG = click.Path(dir_okay=False, path_type=Path)
 
 @click.group(name="log")
 def log() -> None:
-    """Inspect, export and recover frame logs (MCAP files written by the simulator)."""
+    """Inspect, export, view, recover and convert frame logs (MCAP files written by the simulator)."""
 
 
 def _mm(value: Any) -> str:
@@ -77,31 +80,6 @@ def info(log_path: Path, as_json: bool) -> None:
 
 @log.command()
 @click.argument("log_path", metavar="LOG", type=_LOG)
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for particles.parquet and contacts.parquet (created if missing).")
-@click.option("--every", default=1, show_default=True, type=click.IntRange(min=1),
-              help="Keep every N-th frame.")
-def export(log_path: Path, out_dir: Path, every: int) -> None:
-    """Export the frames as two Parquet tables (SI units) for pandas, polars or DuckDB.
-
-    particles.parquet: frame, t, id, x, y, vx, vy, omega, radius.
-    contacts.parquet: frame, t, i, j, fn, fn_contact, fn_bond, ft, bonded.
-    """
-    with cli_errors():
-        from sim.log import export_parquet, open_log
-        from sim.outputs import refuse_overwriting_inputs
-
-        refuse_overwriting_inputs([], [log_path], folders=[out_dir])
-        with open_log(log_path) as lf:
-            with click.progressbar(length=lf.frame_count, label="exporting frames",
-                                   file=sys.stderr) as bar:
-                result = export_parquet(lf, out_dir, every=every, progress=bar.update)
-    click.echo(f"wrote {result['particles']} ({result['particle_rows']} rows) and "
-               f"{result['contacts']} ({result['contact_rows']} rows) from {result['frames']} frames")
-
-
-@log.command()
-@click.argument("log_path", metavar="LOG", type=_LOG)
 @click.argument("out", metavar="OUT", type=_LOG)
 def recover(log_path: Path, out: Path) -> None:
     """Rewrite a crashed or cut-off LOG as a finished, indexed log OUT."""
@@ -113,3 +91,41 @@ def recover(log_path: Path, out: Path) -> None:
         result = recover_log(log_path, out)
     note = " (added an end-of-run marker with status error)" if result["added_run_end"] else ""
     click.echo(f"wrote {out}: {result['frames']} frames{note}")
+
+
+@log.command("from-liggghts")
+@click.argument("dump_dir", metavar="DUMP_DIR", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--timestep", type=click.FloatRange(min=0, min_open=True), required=True,
+              help="LIGGGHTS's timestep, s (t = step x timestep).")
+@click.option("--out", "out", required=True, type=_LOG, help="The frame log to write (MCAP).")
+@click.option("--follow", is_flag=True,
+              help="Convert dumps as LIGGGHTS writes them; a dump is complete once a later one exists "
+                   "or the run has ended (no new dump or log.liggghts line for --idle seconds).")
+@click.option("--idle", type=click.FloatRange(min=0), default=30.0, show_default=True,
+              help="With --follow: seconds without a new dump after which the run counts as ended.")
+@click.option("--atoms", default="atoms.*.dump", show_default=True,
+              help="Glob of the atom dumps (dump custom id x y z vx vy vz omegax omegay omegaz radius).")
+@click.option("--pairs", default="pairs.*.dump", show_default=True,
+              help="Glob of the pair dumps (dump local of compute pair/gran/local id pos force).")
+@click.option("--plane", type=click.Choice(["xz", "xy"]), default="xz", show_default=True,
+              help="The vertical plane of the slope: slopewatch (x, y) = LIGGGHTS (x, z) or (x, y).")
+@click.option("--scenario", default=None, metavar="NAME|FILE",
+              help="Geometry for the regions and probe E (default: inferred from the first frame's pile).")
+def from_liggghts(dump_dir: Path, timestep: float, out: Path, follow: bool, idle: float, atoms: str,
+                  pairs: str, plane: str, scenario: str | None) -> None:
+    """Convert LIGGGHTS 3.8 dumps in DUMP_DIR into a frame log, offline or as they appear.
+
+    Then `slopewatch monitor LOG [--follow]` watches it like a slopewatch run.
+    """
+    with cli_errors():
+        from .bridges.liggghts import write_log
+        from .outputs import refuse_overwriting_inputs
+        from .scenario import load_scenario
+
+        dumps = [*dump_dir.glob(atoms), *dump_dir.glob(pairs)] if dump_dir.is_dir() else []
+        refuse_overwriting_inputs([out], [*dumps, *([scenario] if scenario and Path(scenario).is_file() else [])])
+
+        geometry = load_scenario(scenario) if scenario else None
+        n = write_log(dump_dir, out, geometry, timestep=timestep, atoms=atoms, pairs=pairs,
+                      plane=plane, follow=follow, idle=idle)
+    click.echo(f"wrote {out}: {n} frames")
