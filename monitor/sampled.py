@@ -124,29 +124,42 @@ def csr(n, ei, ej):
 
 
 @_jit
+def hop_distances(indptr, indices, source, dist, queue):
+    """Hop distance of every node from ``source`` into ``dist`` (-1 where not reached; ``dist``
+    must come in -1 where not yet reached); returns how many nodes were reached, which are
+    ``queue[:reached]``."""
+    dist[source] = 0
+    queue[0] = source
+    head, tail = 0, 1
+    while head < tail:
+        u = queue[head]
+        head += 1
+        du = dist[u] + 1
+        for e in range(indptr[u], indptr[u + 1]):
+            v = indices[e]
+            if dist[v] < 0:
+                dist[v] = du
+                queue[tail] = v
+                tail += 1
+    return tail
+
+
+@_jit
 def components(indptr, indices):
     """Component label of every node (numbered in order of their lowest node) and sizes."""
     n = indptr.shape[0] - 1
     label = np.full(n, -1, np.int64)
+    dist = np.full(n, -1, np.int64)  # never reset: a reached node is not searched from again
     queue = np.empty(n, np.int32)
     sizes = np.zeros(n, np.int64)
     c = 0
     for s in range(n):
-        if label[s] >= 0:
+        if dist[s] >= 0:
             continue
-        label[s] = c
-        queue[0] = s
-        head, tail = 0, 1
-        while head < tail:
-            u = queue[head]
-            head += 1
-            for e in range(indptr[u], indptr[u + 1]):
-                v = indices[e]
-                if label[v] < 0:
-                    label[v] = c
-                    queue[tail] = v
-                    tail += 1
-        sizes[c] = tail
+        reached = hop_distances(indptr, indices, s, dist, queue)
+        for q in range(reached):
+            label[queue[q]] = c
+        sizes[c] = reached
         c += 1
     return label, sizes[:c].copy()
 
@@ -187,25 +200,6 @@ def mean_clustering(indptr, indices):
         if d >= 2:
             total += 2.0 * tri[u] / (d * (d - 1.0))
     return total / n if n else math.nan
-
-
-@_jit
-def hop_distances(indptr, indices, source, dist, queue):
-    """Hop distance of every node from ``source`` into ``dist`` (-1 where not reached; ``dist``
-    must come in all -1)."""
-    dist[source] = 0
-    queue[0] = source
-    head, tail = 0, 1
-    while head < tail:
-        u = queue[head]
-        head += 1
-        du = dist[u] + 1
-        for e in range(indptr[u], indptr[u + 1]):
-            v = indices[e]
-            if dist[v] < 0:
-                dist[v] = du
-                queue[tail] = v
-                tail += 1
 
 
 @_jit_parallel
