@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.frame import Frame
+from sim.frame import Frame, ProbeSample, near_point
 
 #: E counts as at rest when its mean speed stays below this, m/s ...
 REST_SPEED = 1e-3
@@ -152,21 +152,15 @@ class ProbeTracker:
         self._members: np.ndarray | None = None  # ids near E at the first frame
         self._rows: dict[str, list[tuple[float, float, float, int]]] = {m: [] for m in MODES}
 
-    def _near(self, frame: Frame) -> np.ndarray:
-        p = frame.particles
-        return np.hypot(p.x - self._e[0], p.y - self._e[1]) <= self._r
-
     def update(self, frame: Frame) -> "ProbeTracker":
         p = frame.particles
-        near = self._near(frame)
+        near = near_point(p.x, p.y, self._e, self._r)  # the simulator's bin (sim.run.probe_sample)
         if self._members is None:
             self._members = np.sort(p.id[near])
-        followed = np.isin(p.id, self._members, assume_unique=True)
+        followed = np.isin(p.id, self._members, assume_unique=True)  # by id: rows may reorder
         for mode, mask in (("followed", followed), ("bin", near)):
-            n = int(mask.sum())
-            vx = float(p.vx[mask].mean()) if n else 0.0
-            vy = float(p.vy[mask].mean()) if n else 0.0
-            self._rows[mode].append((frame.t, vx, vy, n))
+            s = ProbeSample.mean_of(frame.t, p, mask)
+            self._rows[mode].append((s.t, s.vx, s.vy, s.n))
         return self
 
     def series(self, mode: str) -> ProbeSeries:

@@ -177,6 +177,27 @@ class ProbeSample:
     vy: float
     n: int  # particles averaged
 
+    @classmethod
+    def mean_of(cls, t: float, particles: "Particles", select: np.ndarray) -> "ProbeSample":
+        """The mean velocity of the grains ``select`` picks (indices or a mask) at time ``t``;
+        0 with ``n = 0`` when it picks none (an empty bin).
+
+        >>> p = Particles.from_arrays(id=[0, 1], x=[0, 1], y=[0, 0], vx=[1.0, 3.0], vy=[0, 0],
+        ...                           omega=[0, 0], radius=[1, 1])
+        >>> ProbeSample.mean_of(0.5, p, np.array([True, True])).vx, ProbeSample.mean_of(0.5, p, np.array([], int)).n
+        (2.0, 0)
+        """
+        vx, vy = particles.vx[select], particles.vy[select]
+        if vx.size == 0:
+            return cls(t=t, vx=0.0, vy=0.0, n=0)
+        return cls(t=t, vx=float(vx.mean()), vy=float(vy.mean()), n=int(vx.size))
+
+
+def near_point(x: np.ndarray, y: np.ndarray, xy: tuple[float, float], radius: float) -> np.ndarray:
+    """Mask of the grains whose centres (``x``, ``y``, m) are within ``radius`` (m) of ``xy``:
+    probe E's grains (at t = 0 for the followed reading, in every frame for the bin)."""
+    return np.hypot(x - xy[0], y - xy[1]) <= radius
+
 
 @dataclass(frozen=True)
 class PlateSample:

@@ -34,7 +34,7 @@ from typing import IO, Callable
 
 import numpy as np
 
-from .frame import BondCount, Frame, PlateSample, ProbeSample, RunEnd
+from .frame import BondCount, Frame, PlateSample, ProbeSample, RunEnd, near_point
 from .scenario import Scenario, ScenarioError
 
 
@@ -131,7 +131,7 @@ def plate_start_y(scenario: Scenario, x: np.ndarray, y: np.ndarray, r: np.ndarra
 def probe_members(scenario: Scenario, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Indices of the grains within ``probe_e.radius`` of point E (centre distance), int64."""
     ex, ey = scenario.probe_e_xy
-    members = np.flatnonzero(np.hypot(x - ex, y - ey) <= scenario.probe_e.radius)
+    members = np.flatnonzero(near_point(x, y, (ex, ey), scenario.probe_e.radius))
     if members.size == 0:
         raise ValueError(
             f"probe_e.radius_mm = {scenario.probe_e.radius * 1e3:g}: no grain within it of E "
@@ -147,12 +147,8 @@ def probe_sample(scenario: Scenario, members: np.ndarray, particles, t: float) -
     the bin is empty).
     """
     if scenario.probe_e.mode == "bin":
-        ex, ey = scenario.probe_e_xy
-        members = np.flatnonzero(np.hypot(particles.x - ex, particles.y - ey) <= scenario.probe_e.radius)
-        if members.size == 0:
-            return ProbeSample(t=t, vx=0.0, vy=0.0, n=0)
-    return ProbeSample(t=t, vx=float(particles.vx[members].mean()),
-                       vy=float(particles.vy[members].mean()), n=int(members.size))
+        members = near_point(particles.x, particles.y, scenario.probe_e_xy, scenario.probe_e.radius)
+    return ProbeSample.mean_of(t, particles, members)
 
 
 def aligned_dt(dt: float, frame_interval: float) -> tuple[float, int]:
