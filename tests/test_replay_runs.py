@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from replay.studies.batch import ensure_runs, is_finished_log, run_log_path
@@ -65,14 +66,14 @@ def test_local_pool_and_dask_cluster_give_identical_rows(tmp_path, spec_file, pi
 
 
 def test_srm_on_quick_runs_consistent_bisection(tmp_path, pile_cache, quick_pile):
-    """Each run's verdict is read back from its own log (failed = the E probe's followed
+    """Each run's verdict is read back from its own log's frames (failed = the E probe's followed
     grains not below the threshold in every frame of the last REST_WINDOW of the run), and the
     bisection is consistent with the verdicts: every failed k above every stable one, F_s the
     largest stable k."""
     import math
 
     from replay.probe_e import REST_WINDOW
-    from sim.frame import Frame, ProbeSample
+    from sim.frame import Frame
     from sim.log import open_log
 
     base = load_scenario("quick").with_overrides(duration=0.02, frame_interval=0.002)
@@ -84,9 +85,16 @@ def test_srm_on_quick_runs_consistent_bisection(tmp_path, pile_cache, quick_pile
     for r in j["runs"]:
         with open_log(r["log"]) as log:
             assert log.scenario["strength_reduction"] == r["k"]
-            t_end = max(rec.t for rec in log.records() if isinstance(rec, Frame))
-            tail = [math.hypot(p.vx, p.vy) for p in log.scalars(ProbeSample) if p.t >= t_end - REST_WINDOW - 1e-12]
-        assert base.probe_e.mode == "followed"  # so /probe_e carries what the verdict reads
+            frames = [rec for rec in log.records() if isinstance(rec, Frame)]
+        # the followed grains straight from the frames: those within probe_e.radius of E at t = 0
+        (ex, ey), radius = base.probe_e_xy, base.probe_e.radius
+        p0 = frames[0].particles
+        ids = set(p0.id[np.hypot(p0.x - ex, p0.y - ey) <= radius].tolist())
+        tail = []
+        for f in frames:
+            if f.t >= frames[-1].t - REST_WINDOW - 1e-12:
+                pick = np.array([i in ids for i in f.particles.id.tolist()])
+                tail.append(math.hypot(f.particles.vx[pick].mean(), f.particles.vy[pick].mean()))
         assert r["final_e_speed_m_s"] == pytest.approx(sum(tail) / len(tail), rel=1e-12)
         assert r["failed"] == (max(tail) >= 1e-3)
     stable = [r["k"] for r in j["runs"] if not r["failed"]]

@@ -110,12 +110,14 @@ def _kinetic_energy(frame: Frame, density: float) -> float:
 def failure_measures(result: ReplayResult, window: float) -> dict[str, float]:
     """Measures of a run's end state over its last ``window`` seconds.
 
-    ``final_e_speed_m_s``: mean |v| of the E probe; ``break_rate_per_s``: bond breaks per s;
+    ``final_e_speed_m_s``: mean speed of probe E's followed grains, the reading the failure
+    criterion looks at (whatever ``/probe_e`` carries); ``break_rate_per_s``: bond breaks per s;
     ``kinetic_energy_j``: the grains' kinetic energy at the last frame.
     """
     t_end = result.last_frame.t if result.last_frame is not None else 0.0
-    tail = [s for s in result.probe if s.t >= t_end - window]
-    speed = float(np.mean([math.hypot(s.vx, s.vy) for s in tail])) if tail else math.nan
+    e = result.probe_series["followed"]
+    tail = e.speed[e.t >= t_end - window - 1e-12]
+    speed = float(tail.mean()) if tail.size else math.nan
     breaks = sum(1 for b in result.breaks if b.t >= t_end - window)
     ke = _kinetic_energy(result.last_frame, result.scenario.material.density) if result.last_frame else math.nan
     return {"final_e_speed_m_s": speed, "break_rate_per_s": breaks / window if window > 0 else math.nan,
