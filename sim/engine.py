@@ -221,7 +221,7 @@ class Engine:
         ln_e = math.log(mat.restitution)
         prm[P.DAMP] = -2.0 * math.sqrt(5.0 / 6.0) * ln_e / math.sqrt(ln_e**2 + math.pi**2)
         prm[P.MU] = s.effective_friction
-        prm[P.MU_ROLL] = mat.rolling_friction
+        prm[P.MU_ROLL] = s.effective_rolling_friction
         prm[P.MU_WALL] = mat.wall_friction
         prm[P.X_MIN], prm[P.X_MAX], prm[P.Y_FLOOR] = box.x_min, box.x_max, box.y_floor
         prm[P.BOND_KN] = bond.normal_stiffness * bond.stiffness_scale

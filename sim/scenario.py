@@ -201,6 +201,11 @@ class Scenario:
     #: strength-reduction factor k (eqs. 13-14): divides the tangential bond strength and
     #: tan(friction angle); the normal bond strength is unchanged
     strength_reduction: float = 1.0
+    #: k also divides the rolling-friction coefficient. Off by default (the paper's eqs. 13-14
+    #: reduce c and tan(phi) only). A scenario whose rolling resistance stands in for grain shape
+    #: and interlocking (quasi-2D discs, rolling friction >> Tab. 1's 0.001) turns it on: that
+    #: resistance is then part of the soil's friction angle, which the reduction weakens
+    strength_reduction_rolling: bool = False
     box: Box = field(default_factory=Box)
     pile: Pile = field(default_factory=Pile)
     material: Material = field(default_factory=Material)
@@ -242,6 +247,13 @@ class Scenario:
         return self.material.friction / self.strength_reduction
 
     @property
+    def effective_rolling_friction(self) -> float:
+        """Rolling-friction coefficient after the reduction: mu_r / k when
+        :attr:`strength_reduction_rolling`, else mu_r."""
+        k = self.strength_reduction if self.strength_reduction_rolling else 1.0
+        return self.material.rolling_friction / k
+
+    @property
     def effective_shear_strength(self) -> float:
         """c_k = c / k for the tangential bond strength, Pa (scaled)."""
         return self.bond.shear_strength * self.bond.strength_scale / self.strength_reduction
@@ -272,9 +284,9 @@ class Scenario:
         for f in fields(cls):
             if f.name == "name" and f.name not in data:
                 continue  # a name is only a label
-            if f.name not in data:
+            if f.name not in data and f.name not in _TOP_ADDED_LATER:
                 raise ScenarioError(f"{source}: the scenario has no {f.name!r}")
-            value = data[f.name]
+            value = data.get(f.name, _TOP_ADDED_LATER.get(f.name))
             sub = _SECTIONS.get(f.name)
             if sub is None:
                 kwargs[f.name] = _from_json(value, f, f"{source}: {f.name}")
@@ -438,6 +450,7 @@ class Scenario:
 
 #: fields an older log's scenario may lack, with the value that reproduces the model it ran
 _ADDED_LATER: dict[str, dict[str, Any]] = {"probe_e": {"mode": "followed"}, "bond": {"softening": 0.0}}
+_TOP_ADDED_LATER: dict[str, Any] = {"strength_reduction_rolling": False}
 
 _SECTIONS = {"box": Box, "pile": Pile, "material": Material, "bond": Bond, "plate": Plate,
              "probe_e": ProbeE, "packing": Packing, "run": Run}
@@ -483,6 +496,10 @@ def _from_json(value: Any, f: dataclasses.Field, where: str) -> Any:
     if kind.startswith("str"):
         if not isinstance(value, str):
             raise ScenarioError(f"{where} must be a string, got {value!r}")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{where} must be true or false, got {value!r}")
         return value
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):

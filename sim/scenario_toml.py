@@ -84,7 +84,7 @@ _TOML_KEYS: dict[str, dict[str, tuple[str, float]]] = {
         "gravity_m_s2": ("gravity", 1.0),
     },
 }
-_TOP_KEYS = {"name", "seed", "strength_reduction", "description"}
+_TOP_KEYS = {"name", "seed", "strength_reduction", "strength_reduction_rolling", "description"}
 
 
 def plate_override(text: str | None) -> dict[str, Any]:
@@ -160,6 +160,11 @@ def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenar
         top["seed"] = seed
     if "strength_reduction" in data:
         top["strength_reduction"] = _number(data["strength_reduction"], f"{source}: strength_reduction")
+    if "strength_reduction_rolling" in data:
+        flag = data["strength_reduction_rolling"]
+        if not isinstance(flag, bool):
+            raise ScenarioError(f"{source}: strength_reduction_rolling must be true or false, got {flag!r}")
+        top["strength_reduction_rolling"] = flag
     scenario = Scenario(**top, **sections)
     scenario.validate(source)
     return scenario

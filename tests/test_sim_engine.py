@@ -176,6 +176,10 @@ def test_rolling_friction_brakes_a_rolling_sphere(base):
     th = math.radians(10.0)
     a = mean_acceleration(incline(s, 10.0, one_grain))
     assert a == pytest.approx(5 / 7 * s.run.gravity * (math.sin(th) - mu_r * math.cos(th)), rel=0.02)
+    # strength reduction of the rolling resistance: mu_r / k (only when the scenario asks for it)
+    reduced = replace(s, strength_reduction=2.0, strength_reduction_rolling=True)
+    a = mean_acceleration(incline(reduced, 10.0, one_grain))
+    assert a == pytest.approx(5 / 7 * s.run.gravity * (math.sin(th) - mu_r / 2 * math.cos(th)), rel=0.02)
     # below the resistance the sphere stops and stays
     eng = incline(s, 2.0, one_grain)
     eng.advance(20000)

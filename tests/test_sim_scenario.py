@@ -39,6 +39,37 @@ def test_strength_reduction_divides_shear_strength_and_tan_phi_only():
     assert s.effective_shear_strength == pytest.approx(base.effective_shear_strength / 1.12)
     assert s.effective_friction == pytest.approx(base.material.friction / 1.12)
     assert s.effective_normal_strength == pytest.approx(base.effective_normal_strength)
+    assert s.effective_rolling_friction == base.material.rolling_friction
+
+
+def test_strength_reduction_divides_rolling_friction_when_the_scenario_says_so():
+    from dataclasses import replace
+
+    base = load_scenario("paper-soil")
+    s = replace(base, strength_reduction_rolling=True).with_overrides(strength_reduction=1.25)
+    assert s.effective_rolling_friction == pytest.approx(base.material.rolling_friction / 1.25)
+    assert s.effective_friction == pytest.approx(base.material.friction / 1.25)
+    assert replace(s, strength_reduction=1.0).effective_rolling_friction == base.material.rolling_friction
+    # TOML and the log's dict carry the flag; anything but a boolean is refused in one line
+    toml = scenario_from_toml({"strength_reduction_rolling": True, "strength_reduction": 1.25}, "s.toml")
+    assert toml.strength_reduction_rolling and toml.effective_rolling_friction == pytest.approx(
+        load_scenario("paper").material.rolling_friction / 1.25)
+    assert Scenario.from_dict(s.to_dict(), "log").effective_rolling_friction == s.effective_rolling_friction
+    with pytest.raises(ScenarioError, match="s.toml: strength_reduction_rolling must be true or false"):
+        scenario_from_toml({"strength_reduction_rolling": 1}, "s.toml")
+    with pytest.raises(ScenarioError, match="log: strength_reduction_rolling must be true or false"):
+        Scenario.from_dict({**s.to_dict(), "strength_reduction_rolling": "yes"}, "log")
+
+
+def test_the_packing_never_sees_the_reduction_of_rolling_friction():
+    from dataclasses import replace
+
+    from sim.packing import packing_scenario, pile_key
+
+    s = load_scenario("paper-soil")
+    on = replace(s, strength_reduction_rolling=True, strength_reduction=1.3)
+    assert packing_scenario(on).effective_rolling_friction == s.material.rolling_friction
+    assert pile_key(on) == pile_key(s)
 
 
 @pytest.mark.parametrize(
@@ -96,9 +127,9 @@ def test_a_log_scenario_from_before_probe_mode_and_bond_softening_reads_as_the_m
     from sim.scenario import Scenario, ScenarioError
 
     d = load_scenario("paper").to_dict()
-    del d["probe_e"]["mode"], d["bond"]["softening"]
+    del d["probe_e"]["mode"], d["bond"]["softening"], d["strength_reduction_rolling"]
     s = Scenario.from_dict(d, "old.mcap")
-    assert s.probe_e.mode == "followed" and s.bond.softening == 0.0
+    assert s.probe_e.mode == "followed" and s.bond.softening == 0.0 and s.strength_reduction_rolling is False
     del d["bond"]["damping"]  # a field every log has written is still required
     with pytest.raises(ScenarioError, match="'bond' lacks damping"):
         Scenario.from_dict(d, "old.mcap")

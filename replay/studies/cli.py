@@ -97,17 +97,20 @@ def validate(scenario: str, positions: str, seeds: str, tolerance: float, worker
 @click.option("--velocity-threshold", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
               help="E counts as at rest below this speed, mm/s; a run failed when E's followed grains "
                    "are not at rest over the last 20 ms of the run.")
+@click.option("--reduce-rolling/--keep-rolling", default=None,
+              help="Whether k also divides the rolling-friction coefficient (default: the scenario's "
+                   "strength_reduction_rolling).")
 @workers_option
 @scheduler_option
 @runs_dir_option
 @out_option("Write the run table (Parquet) and the E speed figure into this folder.", "--report")
 @json_option
-def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_threshold, workers, scheduler, runs_dir,
-        out, as_json):
+def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_threshold, reduce_rolling, workers,
+        scheduler, runs_dir, out, as_json):
     """Strength-reduction safety factor F_s for each plate position (paper section 4.2).
 
-    Bisects k (tangential bond strength and tan(friction) divided by k) between --k-min and
-    --k-max; a run failed when the E velocity has not returned to near zero at its end.
+    Bisects k (tangential bond strength and tan(friction) divided by k, and rolling friction
+    with --reduce-rolling) between --k-min and --k-max; a run failed when the E velocity has not returned to near zero at its end.
     """
     from .srm import srm as run_srm, write_report
 
@@ -119,7 +122,8 @@ def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_thresho
     with cli_errors():
         refuse_overwriting_inputs([], [scenario], folders=[out, runs_dir])
         result = run_srm(scenario, positions=_positions(positions), k_min=k_min, k_max=k_max, tolerance=tolerance,
-                         velocity_threshold=velocity_threshold * 1e-3, duration=duration, workers=workers,
+                         velocity_threshold=velocity_threshold * 1e-3, duration=duration,
+                         reduce_rolling=reduce_rolling, workers=workers,
                          scheduler=scheduler, runs_dir=runs_dir, on_run=on_run)
         if out is not None:
             write_report(result, out)
@@ -128,7 +132,8 @@ def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_thresho
         click.echo(json.dumps(j))
         return
     click.echo(f"F_s {j['fs_bound']}  (failed: E's followed grains not below {velocity_threshold:g} mm/s "
-               f"throughout the last {j['rest_window_s'] * 1e3:g} ms of the run)")
+               f"throughout the last {j['rest_window_s'] * 1e3:g} ms of the run; k divides "
+               f"{', '.join(j['reduces'])})")
     for p, d in j["positions"].items():
         click.echo(f"  {p}: F_s {d['fs']}, first failed k {d['first_failed_k']}, E settles at "
                    f"{_s(d['e_settle_time_s'])}, alarm onset {_s(d['alarm_time_s'])} ({d['runs']} runs)")

@@ -1,7 +1,9 @@
 """Strength-reduction safety factor (paper section 4.2, eqs. 13-15).
 
 The tangential bond strength and tan(friction angle) are divided by k (the normal bond
-strength is kept); the slope's safety factor is the critical k: the largest k at which it is
+strength is kept), and the rolling-friction coefficient too when the scenario says so
+(:attr:`sim.scenario.Scenario.strength_reduction_rolling`: rolling resistance standing in for
+grain shape and interlocking is part of the friction angle); the slope's safety factor is the critical k: the largest k at which it is
 still stable. The paper's failure criterion: "the velocity time histories [of E] ... do not
 return to zero at the end of the loading period, but remain a fixed state". Here: the slope
 failed at k when probe E (its followed grains: a fixed bin empties once the crest has slid
@@ -132,6 +134,8 @@ class SrmResult:
     rows: list[dict[str, Any]]
     velocity_threshold: float
     window: float = REST_WINDOW
+    #: what k divides, in words (printed and written with the result)
+    reduces: tuple[str, ...] = ("bond shear strength", "tan(friction)")
 
     @property
     def fs(self) -> float | None:
@@ -162,7 +166,7 @@ class SrmResult:
                         "settle_minus_alarm_s": _diff(crit.get("e_settle_time_s"), crit.get("alarm_time_s")),
                         "runs": len([r for r in self.rows if r["position"] == pos])}
         return {"fs": self.fs, "fs_bound": self.fs_bound, "velocity_threshold_m_s": self.velocity_threshold,
-                "rest_window_s": self.window,
+                "rest_window_s": self.window, "reduces": list(self.reduces),
                 "positions": per,
                 "runs": self.rows}
 
@@ -174,7 +178,7 @@ def _diff(a, b):
 def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", "B", "C"),
         k_min: float = 1.0, k_max: float = 1.5, tolerance: float = 0.005,
         velocity_threshold: float = REST_SPEED, window: float = REST_WINDOW, duration: float | None = None,
-        workers: int | None = None, scheduler: str | None = None, runs_dir=None, cache_dir=None,
+        reduce_rolling: bool | None = None, workers: int | None = None, scheduler: str | None = None, runs_dir=None, cache_dir=None,
         on_run: Callable[[RunOutcome], None] | None = None) -> SrmResult:
     """Find the critical strength-reduction factor for each position by bisection.
 
@@ -182,6 +186,8 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
     ----------
     velocity_threshold, window : m/s, s; a run failed when E's followed grains are not at rest
         (mean speed below ``velocity_threshold`` in every frame) over the last ``window`` s
+    reduce_rolling : whether k also divides the rolling-friction coefficient (default: the
+        scenario's ``strength_reduction_rolling``)
     duration : s; simulated time of each run (default the scenario's). Longer runs give
         debris of a slid crest time to come to rest after the plate stops, so that what is
         still moving at the end is the slope, not rolling grains (docs/validation.md)
@@ -192,6 +198,8 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
     """
     base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     base = base.with_overrides(duration=duration)
+    if reduce_rolling is not None:
+        base = replace(base, strength_reduction_rolling=bool(reduce_rolling))
     if not velocity_threshold > 0:
         raise ValueError(f"velocity_threshold must be > 0 m/s, got {velocity_threshold!r}")
     if not window > 0:
@@ -219,7 +227,9 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
                 rows.append({"position": p, "k": k, "failed": failed, **m,
                              "e_settle_time_s": e.return_to_rest(speed=velocity_threshold, window=window),
                              **result.run_summary.to_dict()})
-    return SrmResult(positions=searches, rows=rows, velocity_threshold=velocity_threshold, window=window)
+    reduces = ("bond shear strength", "tan(friction)") + (("rolling friction",) if base.strength_reduction_rolling else ())
+    return SrmResult(positions=searches, rows=rows, velocity_threshold=velocity_threshold, window=window,
+                     reduces=reduces)
 
 
 def write_report(result: SrmResult, folder: str | Path) -> list[Path]:
