@@ -211,48 +211,40 @@ def demo_figure(log_path: Path, metrics_path: Path, summary, stem: Path) -> list
 
 
 
-def srm_figure(result, folder: str | Path, runs: Sequence[dict[str, Any]] | None = None) -> list[Path]:
-    """E probe speed histories across k, one panel per position (as the paper describes).
+def srm_figure(result, folder: str | Path) -> list[Path]:
+    """E's speed across k, one panel per position (as the paper describes): the followed
+    grains' speed that each run's verdict read (:attr:`replay.studies.srm.SrmResult.e_speed`),
+    whatever the log's /probe_e carries.
 
     ``result`` is a :class:`replay.studies.srm.SrmResult` (its ``positions``, ``rows``,
-    ``velocity_threshold`` and ``fs_bound`` are used).
+    ``e_speed``, ``velocity_threshold`` and ``fs_bound`` are used).
     """
-    import math
-
     import matplotlib
-
-    from sim.frame import ProbeSample
-    from sim.log import open_log
 
     from . import figures
 
     plt = _plt()
 
-    runs = list(runs if runs is not None else result.rows)
     pos = list(result.positions)
     fig, axes = plt.subplots(len(pos), 1, figsize=(7, 2.6 * len(pos)), sharex=True, layout="constrained",
                              squeeze=False)
     cmap = matplotlib.colormaps["viridis"]
-    ks = sorted({r["k"] for r in runs})
+    ks = sorted({r["k"] for r in result.rows})
     for ax, p in zip(axes[:, 0], pos):
-        for r in sorted((r for r in runs if r["position"] == p), key=lambda r: r["k"]):
-            with open_log(r["log"]) as log:
-                samples = log.scalars(ProbeSample)
-            t = np.array([s.t for s in samples])
-            v = np.array([math.hypot(s.vx, s.vy) for s in samples]) * figures.MM
+        for r in sorted((r for r in result.rows if r["position"] == p), key=lambda r: r["k"]):
+            t, v = result.e_speed[(p, r["k"])]
             colour = cmap((ks.index(r["k"])) / max(1, len(ks) - 1))
-            ax.plot(t, v, color=colour, lw=1, ls="-" if r["failed"] else "--", label=f"k = {r['k']:.4g}"
-                    + (" (failed)" if r["failed"] else ""))
+            ax.plot(t, v * figures.MM, color=colour, lw=1, ls="-" if r["failed"] else "--",
+                    label=f"k = {r['k']:.4g}" + (" (failed)" if r["failed"] else ""))
         ax.axhline(result.velocity_threshold * figures.MM, color="k", lw=0.6, ls=":")
         ax.set_ylabel(f"{p}: E speed (mm/s)")
         ax.set_yscale("log")
         ax.legend(fontsize="x-small", ncols=2)
     axes[-1, 0].set_xlabel("time (s)")
-    fig.suptitle(f"E probe speed across strength-reduction factors (F_s {result.fs_bound})")
+    fig.suptitle(f"E's followed grains across strength-reduction factors (F_s {result.fs_bound})")
     files = figures.save(fig, Path(folder) / "srm_e_speed")
     plt.close(fig)
     return files
-
 
 
 def sweep_figures(rows: list[dict[str, Any]], parameters: list[str], folder: str | Path) -> list[Path]:

@@ -136,6 +136,8 @@ class SrmResult:
     window: float = REST_WINDOW
     #: what k divides, in words (printed and written with the result)
     reduces: tuple[str, ...] = ("bond shear strength", "tan(friction)")
+    #: (position, k) -> (t s, speed m/s) of E's followed grains, the series each verdict read
+    e_speed: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
     @property
     def fs(self) -> float | None:
@@ -207,6 +209,7 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
     searches = {p: Bisection(k_min, k_max, tolerance) for p in positions}
     pack_piles([base], cache_dir)  # one pile for every k and position, before workers need it
     rows: list[dict[str, Any]] = []
+    e_speed: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]] = {}
     with executor(workers, scheduler) as pool:
         while True:
             todo = {p: b.next_k() for p, b in searches.items() if not b.done}
@@ -224,12 +227,13 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
                 t_end = float(e.t[-1]) if e.t.size else 0.0
                 failed = not e.at_rest_over(t_end - window, speed=velocity_threshold)
                 searches[p].record(k, failed)
+                e_speed[(p, k)] = (e.t, e.speed)
                 rows.append({"position": p, "k": k, "failed": failed, **m,
                              "e_settle_time_s": e.return_to_rest(speed=velocity_threshold, window=window),
                              **result.run_summary.to_dict()})
     reduces = ("bond shear strength", "tan(friction)") + (("rolling friction",) if base.strength_reduction_rolling else ())
     return SrmResult(positions=searches, rows=rows, velocity_threshold=velocity_threshold, window=window,
-                     reduces=reduces)
+                     reduces=reduces, e_speed=e_speed)
 
 
 def write_report(result: SrmResult, folder: str | Path) -> list[Path]:
