@@ -46,10 +46,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-TOL = 0.01  # s, the paper's "error is less than 0.01 s"
-RUNOUT = 0.020  # m
-REST_AFTER_STOP = 0.2  # s
-PAPER_ANGLE = {"A": 63.0, "B": 40.0, "C": 31.0}
+from replay.studies.validate import PAPER, REST_AFTER_STOP_S as REST_AFTER_STOP, RUNOUT_MM  # noqa: E402
+
+TOL = 0.01  # s, the paper's "error is less than 0.01 s" (validate's default tolerance)
+PAPER_ANGLE = {p: PAPER[p]["slip_angle_deg"] for p in ("A", "B", "C")}
 GROUPING_EXCLUDED = ("seed", "plate.position", "params_id")
 
 
@@ -82,7 +82,8 @@ def _code_stamp() -> str:
     import hashlib
 
     h = hashlib.sha256()
-    for p in sorted((root / "replay").glob("*.py")) + sorted((root / "monitor").glob("*.py")):
+    # every module a replay runs (subpackages too: replay/studies, monitor/detectors)
+    for p in sorted((root / "replay").rglob("*.py")) + sorted((root / "monitor").rglob("*.py")):
         h.update(code_text(p))
     return h.hexdigest()[:12]
 
@@ -108,7 +109,7 @@ def score_setting(runs: list[dict]) -> dict:
         "errors": sum(1 for r in runs if r.get("error")),
         "slip_abc": _share(r.get("slip_angle_deg") is not None for r in abc),
         "d_quiet": _share(r.get("slip_angle_deg") is None and r.get("alarm_time_s") is None for r in by_pos["D"]),
-        "runout_le20": _share((r.get("slide_mm") or 0.0) <= RUNOUT * 1e3 for r in slipped),
+        "runout_le20": _share((r.get("slide_mm") or 0.0) <= RUNOUT_MM for r in slipped),
         "e_rest_02": _share(r.get("e_followed_rest_after_plate_stop_s") is not None
                             and r["e_followed_rest_after_plate_stop_s"] <= REST_AFTER_STOP for r in abc),
     }
