@@ -176,13 +176,24 @@ def collect(sweeps: list[Path], workers: int) -> tuple[list[dict], list[str]]:
             print(f"  scored {Path(lg).name}", file=sys.stderr, flush=True)
     out = []
     for (sweep, r), lg in zip(rows, logs):
-        base = {k: r.get(k) for k in params}
+        # a lever another sweep varied and this one did not: its value in the run's scenario
+        base = {k: r[k] if r.get(k) is not None else _lever_in_log(lg, k) for k in params}
         base["position"] = r.get("plate.position") or r.get("plate_position")
         base["sweep"] = sweep.name
         j = scored.get(lg, {})
         out.append({**base, **{k: v for k, v in j.items() if not k.startswith("_") and k not in base},
                     "error": r.get("error") or j.get("error")})
     return out, params
+
+
+def _lever_in_log(log: str | None, key: str):
+    from sim.log import open_log
+    from sim.scenario import Scenario, toml_value
+
+    if not log or not Path(log).exists():
+        return None
+    with open_log(log) as lg:
+        return toml_value(Scenario.from_dict(lg.scenario, log), key)
 
 
 def main() -> None:

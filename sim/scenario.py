@@ -15,6 +15,7 @@ This module is pure Python (no numba) so the monitor can read scenarios from log
 
 Examples
 --------
+>>> from sim.scenario import load_scenario
 >>> s = load_scenario("quick")
 >>> s.name
 'quick'
@@ -523,5 +524,14 @@ def _name_plate(plate: Plate, position: str, where: str) -> Plate:
 
 
 # the TOML layer (files in engineering units -> the SI dataclasses above), re-exported here
-from .scenario_toml import (  # noqa: E402,F401
-    builtin_scenarios, load_scenario, plate_override, read_toml, scenario_from_toml, scenario_toml)
+# lazily, so that either module can be imported first
+_TOML_LAYER = ("builtin_scenarios", "load_scenario", "plate_override", "read_toml", "scenario_from_toml",
+               "scenario_toml", "toml_value")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _TOML_LAYER:
+        from . import scenario_toml
+
+        return getattr(scenario_toml, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -12,13 +12,15 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
+
 import tomllib
 from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .scenario import REQUIRED_SECTIONS, Scenario, ScenarioError, _name_plate, _number
+from .scenario import _SECTIONS, REQUIRED_SECTIONS, Scenario, ScenarioError, _name_plate, _number
 
 
 def builtin_scenarios() -> tuple[str, ...]:
@@ -85,6 +87,33 @@ _TOML_KEYS: dict[str, dict[str, tuple[str, float]]] = {
     },
 }
 _TOP_KEYS = {"name", "seed", "strength_reduction", "strength_reduction_rolling", "description"}
+
+
+def toml_value(scenario: Scenario, key: str) -> Any:
+    """The value of a TOML key (``"plate.speed_mm_s"``, ``"seed"``) of ``scenario``, in the
+    key's unit: the inverse of the TOML -> SI reading, e.g. to label a run by a sweep's lever.
+
+    Examples
+    --------
+    >>> s = load_scenario("paper")
+    >>> toml_value(s, "plate.speed_mm_s"), toml_value(s, "material.friction"), toml_value(s, "seed")
+    (5.0, 0.5, 1)
+    """
+    if "." not in key:
+        if key not in _TOP_KEYS - {"description"}:
+            raise ScenarioError(f"unknown scenario key {key!r}")
+        return getattr(scenario, key)
+    section, name = key.split(".", 1)
+    if section == "plate" and name in ("position", "x_mm"):
+        return scenario.plate.position if name == "position" else scenario.plate.x / _MM
+    table = getattr(scenario, section) if section in _SECTIONS else None
+    field_scale = _TOML_KEYS.get(section, {}).get(name)
+    if field_scale is None:  # a key without a unit (probe_e.mode) is the field itself
+        if table is None or name not in {f.name for f in dataclasses.fields(table)}:
+            raise ScenarioError(f"unknown scenario key {key!r}")
+        return getattr(table, name)
+    value = getattr(table, field_scale[0])
+    return value / field_scale[1] if field_scale[1] != 1.0 else value
 
 
 def plate_override(text: str | None) -> dict[str, Any]:

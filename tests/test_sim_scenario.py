@@ -133,3 +133,21 @@ def test_a_log_scenario_from_before_probe_mode_and_bond_softening_reads_as_the_m
     del d["bond"]["damping"]  # a field every log has written is still required
     with pytest.raises(ScenarioError, match="'bond' lacks damping"):
         Scenario.from_dict(d, "old.mcap")
+
+
+def test_toml_value_reads_back_every_toml_key_of_a_scenario():
+    from sim.scenario import scenario_toml, toml_value
+
+    data, _ = scenario_toml("paper-soil")
+    s = load_scenario("paper-soil")
+    for section, table in data.items():
+        if not isinstance(table, dict):
+            assert toml_value(s, section) == table
+            continue
+        for key, value in table.items():
+            if key == "positions_mm":
+                continue
+            got = toml_value(s, f"{section}.{key}")
+            assert got == (pytest.approx(value) if isinstance(value, float) else value), (section, key)
+    with pytest.raises(ScenarioError, match="unknown scenario key 'plate.colour'"):
+        toml_value(s, "plate.colour")
