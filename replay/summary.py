@@ -65,6 +65,10 @@ class RunSummary:
     alarm_region_components_change: float | None = None
     #: which way the alarm's jump went: "increase" or "decrease"
     alarm_direction: str | None = None
+    #: the largest force the soil put on the plate (N, per the model's one grain layer) and
+    #: when: the slope's bearing capacity under the plate in this run
+    plate_peak_force_n: float | None = None
+    plate_peak_force_time_s: float | None = None
     #: probe E from the frames as followed grains and as a fixed bin (:mod:`replay.probe_e`):
     #: downward and upward peaks (s, m/s), the return to rest after its fastest motion (s), how
     #: long after the plate stopped it was at rest (s), the alarm onset minus each peak (s)
@@ -96,6 +100,7 @@ class RunSummary:
         first_alarm = next((a for a in s.alarms if a.get("region") == s.alarm_region
                             and a.get("metric") == s.alarm_metric), None)
         burst = break_burst_time(result.breaks)
+        peak = max(result.plate, key=lambda p: p.fy, default=None)  # first on ties: the earliest
         return cls(
             log=str(result.path), frames=s.frames,
             alarm_time_s=s.alarm_time_s, alarm_detected_time_s=s.alarm_detected_time_s,
@@ -121,6 +126,8 @@ class RunSummary:
             alarm_region_efficiency_change=result.region_change("efficiency"),
             alarm_region_components_change=result.region_change("components"),
             alarm_direction=None if first_alarm is None else first_alarm.get("direction"),
+            plate_peak_force_n=None if peak is None else peak.fy,
+            plate_peak_force_time_s=None if peak is None else peak.t,
             **{k: v for m, series in result.probe_series.items()
                for k, v in summary_fields(series, s.alarm_time_s, scenario.plate.load_duration).items()})
 

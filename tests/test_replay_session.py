@@ -67,3 +67,29 @@ def test_paced_replay_takes_simulated_time_over_speed(crack_log):
     start = time.perf_counter()
     replay_log(path, speed=10.0)  # 0.099 s simulated -> >= ~0.0099 s
     assert time.perf_counter() - start >= 0.099 / 10.0
+
+
+def test_the_plate_peak_force_is_the_largest_force_the_log_carries(tmp_path):
+    from sim.frame import PlateSample
+
+    s = load_scenario("paper")
+    records = list(crack_run(s, frames=20, crack_frame=12))
+    forces = [0.0, 0.4, 1.7, 3.2, 3.2, 0.9, 0.0]  # a tie at the peak: the earlier one counts
+    path = tmp_path / "plate.mcap"
+    with LogWriter(path, s.to_dict(), "test") as w:
+        for r in records:
+            if isinstance(r, RunEnd):
+                w.finish(r)
+                continue
+            w.write_record(r)
+            if isinstance(r, Frame) and r.index < len(forces):
+                w.write_record(PlateSample(t=r.t, x=s.plate.x, y=0.05, fx=0.0, fy=forces[r.index]))
+    out = replay_log(path).to_dict()
+    frames = [r for r in records if isinstance(r, Frame)]
+    assert out["plate_peak_force_n"] == 3.2 and out["plate_peak_force_time_s"] == frames[3].t
+    # a log without plate samples has no peak force
+    plain = tmp_path / "none.mcap"
+    with LogWriter(plain, s.to_dict(), "test") as w:
+        for r in records:
+            w.finish(r) if isinstance(r, RunEnd) else w.write_record(r)
+    assert replay_log(plain).to_dict()["plate_peak_force_n"] is None
