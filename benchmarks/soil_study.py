@@ -145,6 +145,9 @@ def score_setting(runs: list[dict]) -> dict:
                                for r in abc)
     runouts = [r.get("slide_mm") for r in slipped if r.get("slide_mm") is not None]
     out["slide_med_mm"] = statistics.median(runouts) if runouts else None
+    for p in "AD":  # the bearing capacity near and far from the crest
+        forces = [r["plate_peak_force_n"] for r in by_pos[p] if r.get("plate_peak_force_n") is not None]
+        out[f"plate_force_med_{p}"] = statistics.median(forces) if forces else None
     return out
 
 
@@ -230,16 +233,20 @@ def _plain(v):
 
 def settings_markdown(settings: list[dict], levers: list[str]) -> str:
     head = levers + ["runs", "slips A-C", "D quiet", "slide <= 20 mm", "E rest <= 0.2 s", "angles A/B/C (deg)",
-                     "angles ordered", "alarms ordered", "alarm ~ E down (bin)", "alarm ~ E down (followed)",
-                     "alarm ~ E up (bin)", "II degree falls", "II clustering rises", "II ASPL up"]
+                     "angles ordered", "alarm onsets A/B/C (s, median)", "alarms ordered", "alarm ~ E down (bin)", "alarm ~ E down (followed)",
+                     "alarm ~ E up (bin)", "II degree falls", "II clustering rises", "II ASPL up",
+                     "plate peak force A/D (N, median)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in settings:
         ang = "/".join("-" if s[f"angle_med_{p}"] is None else f"{s[f'angle_med_{p}']:.0f}" for p in "ABC")
         cells = [str(s[p]) for p in levers] + [str(s["runs"] - s["errors"]) + (f" (+{s['errors']} err)" if s["errors"] else ""),
                  _fmt(s["slip_abc"]), _fmt(s["d_quiet"]), _fmt(s["runout_le20"]), _fmt(s["e_rest_02"]), ang,
-                 _fmt(s["angles_ordered"]), _fmt(s["alarms_ordered"]), _fmt(s["near_peak_bin"]),
+                 _fmt(s["angles_ordered"]),
+                 "/".join("-" if s[f"alarm_med_{p}"] is None else f"{s[f'alarm_med_{p}']:.2f}" for p in "ABC"),
+                 _fmt(s["alarms_ordered"]), _fmt(s["near_peak_bin"]),
                  _fmt(s["near_peak_followed"]), _fmt(s["near_up_bin"]), _fmt(s["ii_degree_falls"]),
-                 _fmt(s["ii_clustering_rises"]), _fmt(s["ii_aspl_up"])]
+                 _fmt(s["ii_clustering_rises"]), _fmt(s["ii_aspl_up"]),
+                 "/".join("-" if s[f"plate_force_med_{p}"] is None else f"{s[f'plate_force_med_{p}']:.2g}" for p in "AD")]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
