@@ -19,12 +19,16 @@ Conventions (fixed; ``docs/monitor.md`` says why):
   Marchiori; networkx ``global_efficiency``), which falls both when paths lengthen and when
   the network splits.
 
-All path-based numbers come from one breadth-first pass per component (igraph's path-length
-histogram), so the whole set costs about one ``average_path_length`` call: about N E, 63 ms
-for the paper's 1637 grains. Above :data:`EXACT_MAX_NODES` grains :func:`region_metrics`
-estimates the shortest-path numbers from a few seeded breadth-first searches instead
-(:mod:`monitor.sampled`, with stated errors); every region of the paper's pile is below it, so
-the paper's validation is computed exactly.
+All path-based numbers come from one distance histogram per component (integer counts of
+the pairs at each hop distance), computed exactly by a bit-parallel breadth-first search from
+64 grains to a machine word (:func:`monitor.kernels.distance_histograms`, numba; count for
+count igraph's ``path_length_hist``, tested): about N E / 64 word operations per diameter
+step, 3.7 ms a frame for all five regions of a 1637-grain pile against 24 ms with igraph's
+one search per node. Components and clustering still come from igraph. Above
+:data:`EXACT_MAX_NODES` grains :func:`region_metrics` estimates the shortest-path numbers
+from a few seeded breadth-first searches instead (:mod:`monitor.sampled`, with stated
+errors); every region of the paper's pile is below it, so the paper's validation is computed
+exactly.
 
 Examples
 --------
@@ -44,8 +48,7 @@ from dataclasses import asdict, dataclass
 import igraph as ig
 import numpy as np
 
-# the C-level calls, without the Python wrappers' result objects (Histogram, VertexClustering)
-_path_length_hist = ig.GraphBase.path_length_hist
+# the C-level call, without the Python wrapper's result object (VertexClustering)
 _components = ig.GraphBase.connected_components
 
 
@@ -77,18 +80,31 @@ METRIC_NAMES = ("avg_degree", "clustering", "avg_shortest_path", "components",
                 "largest_component_share", "largest_component_avg_shortest_path", "efficiency")
 
 
-def _hist(graph: ig.Graph) -> np.ndarray:
-    """``h[d]`` = number of unordered pairs at distance d (h[0] = 0), int64."""
-    data, _unconnected = _path_length_hist(graph, False)
-    return np.concatenate(([0], np.asarray(data, dtype=np.int64)))
+def _histograms(n: int, edges: np.ndarray, membership: np.ndarray, sizes: np.ndarray,
+                giant: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(pooled, giant)``: ``h[d]`` = unordered pairs at hop distance d (``h[0] = 0``), int64,
+    over all components and in the largest one, as long as the longest distance + 1 (igraph's
+    ``path_length_hist`` length: the efficiency's float sum then adds the same terms).
+
+    The nodes are renumbered component by component so that each is a range of the exact
+    bit-parallel search (:func:`monitor.kernels.distance_histograms`, 5-10x igraph's).
+    """
+    from . import kernels
+
+    order = np.argsort(membership, kind="stable")
+    pos = np.empty(n, dtype=np.int64)
+    pos[order] = np.arange(n)
+    starts = np.zeros(len(sizes) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=starts[1:])
+    e = pos[np.asarray(edges, dtype=np.int64).reshape(-1, 2)]
+    indptr, indices, _ = kernels.csr(n, np.ascontiguousarray(e[:, 0]), np.ascontiguousarray(e[:, 1]))
+    pooled, giant_hist = kernels.distance_histograms(indptr, indices, starts, giant)
+    return _trimmed(pooled), _trimmed(giant_hist)
 
 
-def _add(total: np.ndarray, h: np.ndarray) -> np.ndarray:
-    if len(h) > len(total):
-        total, h = h, total
-    total = total.copy()
-    total[:len(h)] += h
-    return total
+def _trimmed(h: np.ndarray) -> np.ndarray:
+    nonzero = np.flatnonzero(h)
+    return h[:nonzero[-1] + 1] if len(nonzero) else np.zeros(1, dtype=np.int64)
 
 
 def _mean_distance(h: np.ndarray) -> float:
@@ -99,13 +115,15 @@ def _mean_distance(h: np.ndarray) -> float:
     return int(np.dot(np.arange(len(h), dtype=np.int64), h)) / pairs
 
 
-def graph_metrics(graph: ig.Graph) -> NetworkMetrics:
+def graph_metrics(graph: ig.Graph, edges: np.ndarray | None = None) -> NetworkMetrics:
     """All metrics of an undirected, simple igraph graph.
 
     Parameters
     ----------
     graph : igraph.Graph
         Nodes are the region's grains (isolated ones included), edges their links.
+    edges : (E, 2) int array, optional
+        The graph's edge list, when at hand (saves reading it back from igraph).
     """
     n = graph.vcount()
     e = graph.ecount()
@@ -114,23 +132,9 @@ def graph_metrics(graph: ig.Graph) -> NetworkMetrics:
     membership = np.asarray(_components(graph), dtype=np.int64)
     sizes = np.bincount(membership)
     giant = int(np.argmax(sizes))
-    multi = np.flatnonzero(sizes >= 2).tolist()
-    if len(multi) <= 1:
-        # one non-trivial component (or none): the rest are lone grains with no pairs
-        pooled = _hist(graph) if multi else np.zeros(1, dtype=np.int64)
-        giant_hist = pooled
-    else:
-        pooled = np.zeros(1, dtype=np.int64)
-        giant_hist = pooled
-        for k in multi:
-            if sizes[k] == 2:
-                h = np.array([0, 1], dtype=np.int64)
-            else:
-                h = _hist(graph.induced_subgraph(np.flatnonzero(membership == k).tolist(),
-                                                 implementation="create_from_scratch"))
-            pooled = _add(pooled, h)
-            if k == giant:
-                giant_hist = h
+    if edges is None:
+        edges = np.array(graph.get_edgelist(), dtype=np.int64).reshape(-1, 2)
+    pooled, giant_hist = _histograms(n, edges, membership, sizes, giant)
     d = np.arange(1, len(pooled), dtype=np.float64)
     efficiency = float(np.sum(pooled[1:] / d)) / (n * (n - 1) / 2) if n > 1 else 0.0
     return NetworkMetrics(
@@ -170,7 +174,7 @@ def region_metrics(n: int, edges: np.ndarray, coordinates: np.ndarray | None = N
     """
     if n <= exact_max_nodes:
         e = np.asarray(edges).reshape(-1, 2)
-        return graph_metrics(ig.Graph(n=n, edges=e.tolist())), None
+        return graph_metrics(ig.Graph(n=n, edges=e.tolist()), e), None
     from . import sampled  # numba: only for big regions
 
     est = sampled.sampled_metrics(n, edges, sources if sources is not None else sampled.DEFAULT_SOURCES,

@@ -51,8 +51,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from sim.kernels import layer
-
+from .kernels import bfs_sums, components, csr, hop_distances, mean_clustering
 from .metrics import NetworkMetrics
 
 #: components up to this size are searched from every node
@@ -60,9 +59,6 @@ EXACT_COMPONENT = 64
 #: default number of sampled sources (breadth-first searches) per region
 DEFAULT_SOURCES = 16
 
-layer.prefer_openmp()  # the simulator's threading-layer choice, before any parallel call
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-_jit_parallel = numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
 
 
 @dataclass(frozen=True)
@@ -77,174 +73,6 @@ class SampledMetrics:
     errors: dict[str, float]
     sources: int
     seed: int
-
-
-# --- kernels -----------------------------------------------------------------------------------
-
-
-@_jit
-def csr(n, ei, ej):
-    """Sorted, de-duplicated neighbour lists ``(indptr, indices)`` of an undirected edge list
-    (self-loops dropped) and the number of distinct edges."""
-    m = ei.shape[0]
-    deg = np.zeros(n + 1, np.int64)
-    for e in range(m):
-        if ei[e] != ej[e]:
-            deg[ei[e] + 1] += 1
-            deg[ej[e] + 1] += 1
-    ptr = np.cumsum(deg)
-    fill = ptr[:-1].copy()
-    idx = np.empty(ptr[n], np.int32)
-    for e in range(m):
-        a, b = ei[e], ej[e]
-        if a != b:
-            idx[fill[a]] = b
-            fill[a] += 1
-            idx[fill[b]] = a
-            fill[b] += 1
-    # sort each list (insertion sort: lists are a few entries long) and drop repeats, compacting
-    out_ptr = np.zeros(n + 1, np.int64)
-    w = 0
-    for u in range(n):
-        lo, hi = ptr[u], ptr[u + 1]
-        for a in range(lo + 1, hi):
-            x = idx[a]
-            b = a - 1
-            while b >= lo and idx[b] > x:
-                idx[b + 1] = idx[b]
-                b -= 1
-            idx[b + 1] = x
-        start = w
-        for a in range(lo, hi):
-            if w == start or idx[a] != idx[w - 1]:
-                idx[w] = idx[a]
-                w += 1
-        out_ptr[u + 1] = w
-    return out_ptr, idx[:w].copy(), w // 2
-
-
-@_jit
-def hop_distances(indptr, indices, source, dist, queue):
-    """Hop distance of every node from ``source`` into ``dist`` (-1 where not reached; ``dist``
-    must come in -1 where not yet reached); returns how many nodes were reached, which are
-    ``queue[:reached]``."""
-    dist[source] = 0
-    queue[0] = source
-    head, tail = 0, 1
-    while head < tail:
-        u = queue[head]
-        head += 1
-        du = dist[u] + 1
-        for e in range(indptr[u], indptr[u + 1]):
-            v = indices[e]
-            if dist[v] < 0:
-                dist[v] = du
-                queue[tail] = v
-                tail += 1
-    return tail
-
-
-@_jit
-def components(indptr, indices):
-    """Component label of every node (numbered in order of their lowest node) and sizes."""
-    n = indptr.shape[0] - 1
-    label = np.full(n, -1, np.int64)
-    dist = np.full(n, -1, np.int64)  # never reset: a reached node is not searched from again
-    queue = np.empty(n, np.int32)
-    sizes = np.zeros(n, np.int64)
-    c = 0
-    for s in range(n):
-        if dist[s] >= 0:
-            continue
-        reached = hop_distances(indptr, indices, s, dist, queue)
-        for q in range(reached):
-            label[queue[q]] = c
-        sizes[c] = reached
-        c += 1
-    return label, sizes[:c].copy()
-
-
-@_jit
-def mean_clustering(indptr, indices):
-    """Mean local clustering, ``C_i = 0`` below degree 2 (igraph ``mode="zero"``).
-
-    Each triangle u < v < w is found once, by merging the sorted lists of u's and v's higher
-    neighbours along the edge (u, v), and counted at its three corners.
-    """
-    n = indptr.shape[0] - 1
-    tri = np.zeros(n, np.int64)
-    for u in range(n):
-        for e in range(indptr[u], indptr[u + 1]):
-            v = indices[e]
-            if v <= u:
-                continue
-            a, b = e + 1, indptr[v]
-            a_end, b_end = indptr[u + 1], indptr[v + 1]
-            while b < b_end and indices[b] <= v:
-                b += 1
-            while a < a_end and b < b_end:
-                x, y = indices[a], indices[b]
-                if x == y:
-                    tri[u] += 1
-                    tri[v] += 1
-                    tri[x] += 1
-                    a += 1
-                    b += 1
-                elif x < y:
-                    a += 1
-                else:
-                    b += 1
-    total = 0.0
-    for u in range(n):
-        d = indptr[u + 1] - indptr[u]
-        if d >= 2:
-            total += 2.0 * tri[u] / (d * (d - 1.0))
-    return total / n if n else math.nan
-
-
-@_jit_parallel
-def bfs_sums(indptr, indices, sources, threads=1):
-    """From each source: the sum of hop distances and of 1/d over the nodes it reaches.
-
-    Level by level (the queue holds one level after the other), so a node costs one mark and
-    one queue slot; the sums are taken per level, ``sum L n_L`` and ``sum n_L / L``. The
-    sources are dealt to ``threads`` parallel chunks (at most numba's thread count), each
-    search writing only its own outputs, so the results do not depend on the thread count.
-    """
-    n = indptr.shape[0] - 1
-    k = sources.shape[0]
-    sum_d = np.zeros(k, np.int64)
-    sum_inv = np.zeros(k)
-    chunks = max(1, min(k, threads))
-    for c in numba.prange(chunks):
-        mark = np.full(n, -1, np.int32)
-        queue = np.empty(n, np.int32)
-        for q in range(c, k, chunks):
-            s = sources[q]
-            mark[s] = q
-            queue[0] = s
-            head, tail = 0, 1
-            level, level_end = 0, 1
-            sd = 0
-            si = 0.0
-            while head < tail:
-                if head == level_end:  # the next level is all queued: tail - level_end nodes
-                    level += 1
-                    count = tail - level_end
-                    sd += level * count
-                    si += count / level
-                    level_end = tail
-                u = queue[head]
-                head += 1
-                for e in range(indptr[u], indptr[u + 1]):
-                    v = indices[e]
-                    if mark[v] != q:
-                        mark[v] = q
-                        queue[tail] = v
-                        tail += 1
-            sum_d[q] = sd
-            sum_inv[q] = si
-    return sum_d, sum_inv
 
 
 # --- the estimator ----------------------------------------------------------------------------
@@ -392,7 +220,7 @@ def sampled_metrics(n: int, edges: np.ndarray, sources: int = DEFAULT_SOURCES, s
     giant = int(np.argmax(sizes))
     rng = np.random.default_rng(seed)
     dist = np.full(n, -1, np.int32)
-    queue = np.empty(n, np.int32)
+    queue = np.empty(n + 1, np.int32)  # hop_distances writes one past the last node
     big = np.flatnonzero(sizes > EXACT_COMPONENT)
     small_nodes = np.flatnonzero(sizes[label] <= EXACT_COMPONENT)
     # exact part: every node of the small components

@@ -94,3 +94,43 @@ def test_region_graphs_of_a_pile_frame_equal_networkx(rule):
         sel = mask[edges[:, 0]] & mask[edges[:, 1]]
         e = np.column_stack((local[edges[sel, 0]], local[edges[sel, 1]])).tolist()
         assert_same(graph_metrics(ig.Graph(n=len(members), edges=e)), networkx_metrics(len(members), e))
+
+
+def _igraph_histogram(g):
+    """igraph's own path-length histogram (unordered pairs at distance 1, 2, ...)."""
+    return [int(c) for _, _, c in g.path_length_hist(directed=False).bins()]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_bit_parallel_histograms_equal_igraphs_count_for_count(seed):
+    """The exact distance histograms (monitor.kernels, 64 sources a word, several words and
+    batches) are igraph's path_length_hist, pooled and per largest component; components of
+    1, 2 and more nodes, sizes around the word and batch boundaries (64, 512)."""
+    from monitor import metrics as M
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.choice([5, 63, 64, 65, 300, 700]))
+    e = rng.integers(0, n, size=(int(rng.integers(n // 2, 2 * n)), 2))
+    g = ig.Graph(n=n, edges=e[e[:, 0] != e[:, 1]].tolist()).simplify()
+    edges = np.array(g.get_edgelist(), dtype=np.int64).reshape(-1, 2)
+    membership = np.array(g.connected_components().membership)
+    sizes = np.bincount(membership)
+    giant = int(np.argmax(sizes))
+    pooled, giant_hist = M._histograms(n, edges, membership, sizes, giant)
+    assert pooled[1:].tolist() == _igraph_histogram(g) or (pooled.tolist() == [0] and g.ecount() == 0)
+    sub = g.induced_subgraph(np.flatnonzero(membership == giant).tolist())
+    want = _igraph_histogram(sub)
+    assert giant_hist[1:].tolist() == want or (giant_hist.tolist() == [0] and not want)
+
+
+def test_a_whole_paper_pile_over_several_batches_equals_igraph():
+    """1637 grains in one component: four batches of 512 sources."""
+    from monitor import metrics as M
+
+    f = hex_pile_frame(load_scenario("paper"), seed=3)
+    e = np.column_stack((f.contacts.i, f.contacts.j)).astype(np.int64)
+    g = ig.Graph(n=len(f.particles), edges=e.tolist()).simplify()
+    membership = np.array(g.connected_components().membership)
+    sizes = np.bincount(membership)
+    pooled, _ = M._histograms(g.vcount(), np.array(g.get_edgelist()), membership, sizes, int(np.argmax(sizes)))
+    assert pooled[1:].tolist() == _igraph_histogram(g)

@@ -289,14 +289,16 @@ def test_offline_file_stream_and_live_follow_are_identical(scenario, log_path, t
     assert not math.isnan(live[0]["avg_degree"])
 
 
-def test_monitoring_a_log_never_imports_numba(log_path):
+def test_monitoring_a_log_never_imports_the_engine(log_path):
+    # the monitor's own numba kernels (monitor.kernels) yes, the simulator's DEM no
     code = ("import sys; from monitor.online import Monitor, run; from sim.log import open_records; "
             "import itertools; "
             f"records, s = open_records({str(log_path)!r}); run(itertools.islice(records, 8), Monitor(s)); "
-            "print('numba' in sys.modules)")
+            "print(sorted(m for m in sys.modules if m.startswith(('sim.kernels.', 'sim.engine')) "
+            "and m != 'sim.kernels.layer'))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "False"
+    assert out.stdout.strip() == "[]"
 
 
 @pytest.mark.slow
