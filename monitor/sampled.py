@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .kernels import bfs_sums, components, csr, hop_distances, mean_clustering
+from .kernels import PAD_WIDTH, bfs_sums, components, csr, hop_distances, mean_clustering, padded_adjacency
 from .metrics import NetworkMetrics
 
 #: components up to this size are searched from every node
@@ -167,7 +167,9 @@ def model_assisted_means(z_all: np.ndarray, degree: np.ndarray, picked: np.ndarr
     lies). Variance from the residuals, ``(1 - k/n) sum e^2 / (k (k - p))``.
     """
     n, k = len(z_all), len(picked)
-    lo, hi = z_all.min(axis=0), z_all.max(axis=0)
+    # column by column: numpy's axis-0 reduction of an (n, 2) array was 25x slower (8 ms at 10^5)
+    lo = np.array([z_all[:, c].min() for c in range(z_all.shape[1])])
+    hi = np.array([z_all[:, c].max() for c in range(z_all.shape[1])])
     z = (z_all - 0.5 * (lo + hi)) / np.where(hi > lo, hi - lo, 1.0)
     deg = degree.astype(np.float64)
     x_s = _design(z[picked], deg[picked], k)
@@ -224,7 +226,8 @@ def sampled_metrics(n: int, edges: np.ndarray, sources: int = DEFAULT_SOURCES, s
     big = np.flatnonzero(sizes > EXACT_COMPONENT)
     small_nodes = np.flatnonzero(sizes[label] <= EXACT_COMPONENT)
     # exact part: every node of the small components
-    sd, si = bfs_sums(indptr, indices, small_nodes, threads)
+    adj = padded_adjacency(indptr, indices, min(PAD_WIDTH, max(1, int(degree.max()))))
+    sd, si = bfs_sums(indptr, indices, small_nodes, threads, adj)
     dist_sum = [float(sd.sum())]  # ordered pairs
     dist_var = [0.0]
     inv_sum = [float(si.sum())]
@@ -246,7 +249,7 @@ def sampled_metrics(n: int, edges: np.ndarray, sources: int = DEFAULT_SOURCES, s
         groups = grid_strata(z, max(2, min(nc, int(round(sources * w)))))
         picked = np.array([g[rng.integers(len(g))] for g in groups])
         weights = np.array([len(g) for g in groups], dtype=np.float64) / nc
-        sd, si = bfs_sums(indptr, indices, members[picked], threads)
+        sd, si = bfs_sums(indptr, indices, members[picked], threads, adj)
         used += len(picked)
         (mean_a, var_a), (mean_h, var_h) = model_assisted_means(
             z, degree[members], picked, (sd / (nc - 1.0), si), weights)

@@ -129,3 +129,17 @@ def test_bad_source_count_is_refused():
         S.sampled_metrics(10, np.zeros((0, 2), np.int64), sources=1)
     r = S.sampled_metrics(0, np.zeros((0, 2), np.int64))
     assert r.metrics.nodes == 0 and math.isnan(r.metrics.avg_shortest_path)
+
+
+def test_search_sums_of_a_hub_beyond_the_padded_slots_equal_igraph():
+    """A star of 19 leaves and a path: the hub's neighbours overflow the padded table
+    (monitor.kernels.PAD_WIDTH slots) and are read from the CSR; every node a source."""
+    n = 40
+    e = np.array([(0, i) for i in range(1, 20)] + [(i, i + 1) for i in range(19, 39)])
+    ptr, idx, _ = as_csr(n, e)
+    assert np.diff(ptr).max() > S.PAD_WIDTH
+    sd, si = S.bfs_sums(ptr, idx, np.arange(n, dtype=np.int64))
+    d = np.array(ig.Graph(n=n, edges=e.tolist()).distances(), dtype=np.float64)
+    assert sd.tolist() == d.sum(axis=1).astype(np.int64).tolist()
+    inv = np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 0.0).sum(axis=1)
+    assert si == pytest.approx(inv, rel=1e-12)
