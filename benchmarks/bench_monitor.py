@@ -250,7 +250,8 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         mon = subprocess.Popen([sys.executable, "-c", _LIVE_MONITOR, variant, str(path)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=root, env=env)
-        mon.stderr.readline()  # "ready": imported, about to wait for the file
+        while mon.stderr.readline().strip() not in ("ready", ""):  # imported, warmed up, about to
+            pass  # wait for the file (a warning line before it once started the writer too early)
         writer = subprocess.Popen([sys.executable, "-m", "monitor.synthetic", str(path), str(pace), str(frames),
                                    str(crack)], stderr=subprocess.PIPE, text=True, cwd=root, env=env)
         line_at: dict[int, float] = {}

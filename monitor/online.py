@@ -363,14 +363,18 @@ def prepare_live(scenario: Scenario | None = None) -> None:
 def warm_up(scenario: Scenario) -> None:
     """Run the frame path once on a small synthetic frame (decode, edges, regions, metrics) so
     that the first real frame of a live log does not pay for first calls into igraph, pyarrow's
-    codecs and numpy (measured: the first frames took 40-110 ms against ~10 ms later)."""
+    codecs, numpy and the numba kernels (measured: the first frames took 40-110 ms against
+    ~10 ms later). Silent: the stand-in pile leaves regions empty, which is no news to the user
+    (its RegionWarnings once reached stderr before the run had started)."""
     from sim.log.format import decode_frame, encode_frame
 
     from .synthetic import hex_pile_frame
 
     try:
-        frame = hex_pile_frame(scenario, n_particles=60, contacts=120)
-        Monitor(scenario).process(decode_frame(encode_frame(frame), "warm-up"))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            frame = hex_pile_frame(scenario, n_particles=60, contacts=120)
+            Monitor(scenario).process(decode_frame(encode_frame(frame), "warm-up"))
     except (ValueError, MonitorError):  # an outline the stand-in pile does not fit: no warm-up
         pass
 

@@ -367,3 +367,16 @@ def test_live_run_gives_the_same_events_and_restores_gc(log_path):
 
     assert monitored(LagMeter()) == monitored(None)
     assert gc.isenabled() and gc.get_freeze_count() == 0
+
+
+def test_the_live_warm_up_says_nothing():
+    """prepare_live runs the frame path on a stand-in pile that leaves regions empty: no
+    RegionWarning (or anything else) may reach the user before the run has started."""
+    import warnings
+
+    from monitor.online import prepare_live
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        prepare_live(load_scenario("paper"))
+    assert [str(w.message) for w in caught] == []
