@@ -7,10 +7,11 @@ forces, most bonded), so compression sees data shaped like the simulator's.
     python benchmarks/bench_log.py [--frames 200] [--latency-frames 1000] [--json] [--real LOG]
 
 Format options (issue 12): bytes per frame, encode and decode cost of version 1 (float64) and
-of the steps to version 2 -- float32, dropping what can be rebuilt (ids 0..n-1, ``fn_contact``
-= fn - fn_bond), contact indices as differences, float32 byte planes, lz4/zstd buffer
-compression -- measured on the same frames in one run. ``--real LOG`` takes the frames of a
-log the simulator wrote instead of the synthetic ones (real forces compress differently).
+of the steps to versions 2 and 3 -- float32, dropping what can be rebuilt (ids 0..n-1,
+``fn_contact`` = fn - fn_bond), contact indices as differences, float32 byte planes, lz4/zstd
+buffer compression (v2), narrow differences and the message compressed with its MCAP chunk
+(v3) -- measured on the same frames in one run. ``--real LOG`` takes the frames of a log the
+simulator wrote instead of the synthetic ones (real forces compress differently).
 
 Follow latency: a writer process writes one frame every ``--interval`` s and records
 ``time.monotonic()`` (system-wide on Linux) just before ``write_frame`` and just after it
@@ -31,7 +32,9 @@ import time
 import warnings
 from pathlib import Path
 
+import lz4.frame
 import numpy as np
+import zstandard
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -115,6 +118,17 @@ def _step_columns(f: Frame, drop: bool, delta: bool) -> dict:
     return cols
 
 
+class _Chunk:
+    """A message compressed as its MCAP chunk is (``size`` bytes; ``decompress`` it to read)."""
+
+    def __init__(self, data: bytes, codec: str = "zstd"):
+        self.data, self.codec, self.size = data, codec, len(data)
+
+    def decompress(self) -> bytes:
+        return zstandard.ZstdDecompressor().decompress(self.data) if self.codec == "zstd" else \
+            lz4.frame.decompress(self.data)
+
+
 def bench_options(frames: list[Frame]) -> list[dict]:
     """Bytes per frame, encode ms and decode ms (median) of each format option, same frames."""
     import pyarrow as pa
@@ -127,14 +141,19 @@ def bench_options(frames: list[Frame]) -> list[dict]:
         "  + lz4": lambda f: _ipc(_step_columns(f, True, True), "lz4"),
         "  + zstd": lambda f: _ipc(_step_columns(f, True, True), "zstd"),
         "v2 = + float32 byte planes, none": lambda f: encode_frame(f, 2, "none"),
-        "v2 = + float32 byte planes, lz4 (default)": lambda f: encode_frame(f, 2, "lz4"),
+        "v2 = + float32 byte planes, lz4 (v2 default)": lambda f: encode_frame(f, 2, "lz4"),
         "v2 = + float32 byte planes, zstd": lambda f: encode_frame(f, 2, "zstd"),
+        "v3 = v2 + narrow differences, none": lambda f: encode_frame(f, 3, "none"),
+        # as the writer stores it: the message compressed with its chunk (zstd level 3)
+        "v3 + zstd chunk (default)": lambda f: _Chunk(zstandard.compress(encode_frame(f, 3).to_pybytes())),
+        "v3 + lz4 chunk": lambda f: _Chunk(lz4.frame.compress(encode_frame(f, 3).to_pybytes()), "lz4"),
     }
     rows = []
     for name, enc in options.items():
         blobs = [enc(f) for f in frames]
         full = name.startswith("v")  # our decoder; the steps only unpack the Arrow stream
-        dec = (lambda b: decode_frame(b, "bench")) if full else (lambda b: pa.ipc.open_stream(b).read_next_batch())
+        dec = (lambda b: decode_frame(b.decompress() if isinstance(b, _Chunk) else b, "bench")) if full else (
+            lambda b: pa.ipc.open_stream(b).read_next_batch())
         rows.append({"option": name, "bytes_per_frame": float(np.mean([b.size for b in blobs])),
                      "encode_ms": _per_call(lambda: enc(frames[-1]), min(len(frames), 50)) * 1e3,
                      "decode_ms": _per_call(lambda: dec(blobs[-1]), min(len(frames), 50)) * 1e3,
@@ -172,10 +191,12 @@ def bench_file(frames: list[Frame], folder: Path, compression: str) -> dict[str,
             f"{compression}_bytes_per_frame": (size - 0) / len(frames)}
 
 
-def _writer(path: str, n: int, interval: float, times_path: str, version: int = 2) -> None:
+def _writer(path: str, n: int, interval: float, times_path: str, version: int = 3) -> None:
     frames = [synthetic_frame(k % 10) for k in range(10)]
     stamps = np.zeros((n, 2))
-    with LogWriter(path, {"name": "bench"}, "bench", frame_version=version) as w:
+    # each version as its writers wrote it: chunks zstd for 3, uncompressed before
+    with LogWriter(path, {"name": "bench"}, "bench", frame_version=version,
+                   compression="zstd" if version == 3 else "none") as w:
         next_at = time.monotonic()
         for k in range(n):
             f = frames[k % 10]
@@ -188,7 +209,7 @@ def _writer(path: str, n: int, interval: float, times_path: str, version: int = 
     np.save(times_path, stamps)
 
 
-def bench_follow(folder: Path, n: int, interval: float, version: int = 2) -> dict[str, float]:
+def bench_follow(folder: Path, n: int, interval: float, version: int = 3) -> dict[str, float]:
     path, stamps_path = folder / f"follow-v{version}.mcap", folder / f"stamps-v{version}.npy"
     proc = subprocess.Popen([sys.executable, __file__, "--writer", str(path), str(n), str(interval),
                              str(stamps_path), str(version)])
@@ -203,7 +224,7 @@ def bench_follow(folder: Path, n: int, interval: float, version: int = 2) -> dic
     stamps = np.load(stamps_path)
     after_flush = (seen - stamps[:, 1]) * 1e3
     from_write = (seen - stamps[:, 0]) * 1e3
-    v = "" if version == 2 else f"v{version}_"
+    v = "" if version == 3 else f"v{version}_"
     return {f"{v}follow_frames": int(np.isfinite(seen).sum()),
             f"{v}follow_latency_ms_median": float(np.median(after_flush)),
             f"{v}follow_latency_ms_p99": float(np.percentile(after_flush, 99)),
@@ -241,12 +262,12 @@ def main() -> None:
     result.update(bench_codec(frames))
     result["options"] = bench_options(frames)
     with tempfile.TemporaryDirectory() as tmp:
-        for compression in ("none", "lz4"):
+        for compression in ("zstd", "lz4", "none"):
             result.update(bench_file(frames, Path(tmp), compression))
-        result["lz4_over_none_bytes"] = result["lz4_bytes_per_frame"] / result["none_bytes_per_frame"]
-        result["lz4_over_none_write"] = result["lz4_write_frame_ms"] / result["none_write_frame_ms"]
-        result.update(bench_follow(Path(tmp), args.latency_frames, args.interval, 2))
-        result.update(bench_follow(Path(tmp), args.latency_frames, args.interval, 1))
+        result["zstd_over_none_bytes"] = result["zstd_bytes_per_frame"] / result["none_bytes_per_frame"]
+        result["zstd_over_none_write"] = result["zstd_write_frame_ms"] / result["none_write_frame_ms"]
+        for version in (3, 2, 1):
+            result.update(bench_follow(Path(tmp), args.latency_frames, args.interval, version))
     result["cpus"] = os.cpu_count() or 0
     if args.json:
         print(json.dumps(result))
@@ -254,11 +275,11 @@ def main() -> None:
     print(f"frame: {N_PARTICLES} particles, {N_CONTACTS} contacts; Arrow IPC message "
           f"{result['arrow_message_bytes'] / 1e3:.1f} kB")
     print(f"  encode {result['arrow_encode_ms']:.3f} ms   decode {result['arrow_decode_ms']:.3f} ms (median per frame)")
-    for c in ("none", "lz4"):
+    for c in ("zstd", "lz4", "none"):
         print(f"  {c:>4}: write_frame (encode+flush) {result[f'{c}_write_frame_ms']:.3f} ms, "
               f"read {result[f'{c}_read_frame_ms']:.3f} ms/frame, {result[f'{c}_bytes_per_frame'] / 1e3:.1f} kB/frame, "
               f"probe sample {result[f'{c}_write_probe_ms']:.3f} ms, frame_at {result[f'{c}_frame_at_ms']:.3f} ms")
-    print(f"  lz4/none: bytes {result['lz4_over_none_bytes']:.2f}, write time {result['lz4_over_none_write']:.2f}")
+    print(f"  zstd/none: bytes {result['zstd_over_none_bytes']:.2f}, write time {result['zstd_over_none_write']:.2f}")
     for r in result["options"]:
         print(f"  {r['option']:44s} {r['bytes_per_frame'] / 1e3:8.1f} kB  x{r['v1_over_this']:4.2f}  "
               f"encode {r['encode_ms']:6.3f} ms  decode {r['decode_ms']:6.3f} ms ({r['decode']})")
@@ -267,8 +288,10 @@ def main() -> None:
           f"p99 {result['follow_latency_ms_p99']:.2f} ms")
     print(f"  write call -> yield median {result['follow_latency_from_write_call_ms_median']:.2f} ms, "
           f"p99 {result['follow_latency_from_write_call_ms_p99']:.2f} ms")
-    print(f"  version 1 frames: flush -> yield median {result['v1_follow_latency_ms_median']:.2f} ms, "
-          f"p99 {result['v1_follow_latency_ms_p99']:.2f} ms; load {result['load_average_1min']:.2f}")
+    for v in (2, 1):
+        print(f"  version {v} frames: flush -> yield median {result[f'v{v}_follow_latency_ms_median']:.2f} ms, "
+              f"p99 {result[f'v{v}_follow_latency_ms_p99']:.2f} ms")
+    print(f"  load {result['load_average_1min']:.2f}")
 
 
 if __name__ == "__main__":

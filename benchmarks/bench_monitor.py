@@ -218,7 +218,7 @@ if variant not in ("no_warm_up", "as_before"):
     online.prepare_live()  # as slopewatch monitor --follow does before it opens the log
 # where a frame's time goes: collector pauses, and per frame the wait+read+decode (fetch) and
 # the work up to the watched region's line (to_line), timed around the sink
-pauses, marks = [], []
+pauses, marks, handed = [], [], {}
 gc.callbacks.append(lambda phase, info: pauses.append((phase, time.perf_counter())))
 class Timed(sinks.JsonLinesSink):
     def write(self, event):
@@ -228,6 +228,8 @@ class Timed(sinks.JsonLinesSink):
 real_events = online.Monitor._events
 def events(self, record):
     marks.append(("start", getattr(record, "index", None), time.perf_counter()))
+    if hasattr(record, "particles"):
+        handed[record.index] = time.time()  # the writer's clock: flush -> handed over
     yield from real_events(self, record)
 online.Monitor._events = events
 print("ready", file=sys.stderr, flush=True)
@@ -238,7 +240,8 @@ gc_ms = [1e3 * (b[1] - a[1]) for a, b in zip(pauses, pauses[1:]) if a[0] == "sta
 starts = {k: t for kind, k, t in marks if kind == "start"}
 work = [1e3 * (t - starts[k]) for kind, k, t in marks if kind == "line" and k in starts]
 print(json.dumps({"gc_pauses": len(gc_ms), "gc_pause_ms_max": max(gc_ms, default=0.0),
-                  "gc_pause_ms_total": sum(gc_ms), "work_to_line_ms": work}), file=sys.stderr, flush=True)
+                  "gc_pause_ms_total": sum(gc_ms), "work_to_line_ms": work, "handed": handed}),
+      file=sys.stderr, flush=True)
 """
 LATENCY_VARIANTS = ("now", "poll_2ms", "gc_on", "no_warm_up", "as_before")
 
@@ -275,14 +278,17 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
         writer.wait(timeout=60)
     lat = np.array([(line_at[k] - flushed[k]) * 1e3 for k in sorted(flushed) if k in line_at])
     work = np.array(inside["work_to_line_ms"])
+    # flush -> record handed to the monitor: poll wait, read, parse, decode (and scheduling)
+    fetch = np.array([(inside["handed"][str(k)] - flushed[k]) * 1e3 for k in sorted(flushed)
+                      if str(k) in inside["handed"]])
     return {
+        "fetch_ms_median": float(np.median(fetch)), "fetch_ms_p99": float(np.percentile(fetch, 99)),
+        "fetch_ms_max": float(fetch.max()),
         "variant": variant,
         # inside the monitor: record handed over -> region II's line written (decode excluded)
         "work_to_line_ms_median": float(np.median(work)), "work_to_line_ms_p99": float(np.percentile(work, 99)),
         "work_to_line_ms_max": float(work.max()),
         "gc_pauses": inside["gc_pauses"], "gc_pause_ms_max": inside["gc_pause_ms_max"],
-        "alarm_latency_first_frame_ms": float(lat[0]),
-        "variant": variant,
         "alarm_latency_first_frame_ms": float(lat[0]),
         "alarm_latency_median_ms": float(np.median(lat)),
         "alarm_latency_p99_ms": float(np.percentile(lat, 99)),

@@ -14,10 +14,11 @@ import os
 from pathlib import Path
 
 #: Version of the frame-log format (see :mod:`sim.log`). Bump on incompatible changes.
-#: 2: compact frames (float32 byte planes, rebuilt columns, lz4); docs/log-format.md.
-LOG_FORMAT_VERSION = "2"
-#: Format versions the readers accept (a version-1 log reads as before).
-READABLE_LOG_FORMATS = ("1", "2")
+#: 2: compact frames (float32 byte planes, rebuilt columns, lz4); 3: the same with narrow
+#: contact differences, uncompressed buffers and zstd frame chunks; docs/log-format.md.
+LOG_FORMAT_VERSION = "3"
+#: Format versions the readers accept (version-1 and version-2 logs read as before).
+READABLE_LOG_FORMATS = ("1", "2", "3")
 
 
 

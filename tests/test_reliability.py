@@ -155,11 +155,11 @@ def test_sim_run_onto_a_log_another_simulator_writes_is_refused(runner, tmp_path
 def test_a_failed_export_leaves_no_partial_tables(runner, log, tmp_path):
     raw = bytearray(log.read_bytes())
     late = chunk_offsets(bytes(raw))[-5]
-    raw[late + 9 + 60] ^= 0xFF  # inside a late chunk: the CRC fails halfway through the export
+    raw[late + 9 + 60] ^= 0xFF  # inside a late chunk: it fails (zstd or CRC) halfway through the export
     log.write_bytes(bytes(raw))
     out = tmp_path / "export"
     out.mkdir()
-    one_line_error(runner.invoke(main, ["log", "export", str(log), "--out", str(out)]), "CRC mismatch")
+    one_line_error(runner.invoke(main, ["log", "export", str(log), "--out", str(out)]), f"chunk at byte {late}: ")
     assert list(out.iterdir()) == []
 
 

@@ -564,7 +564,8 @@ def test_open_records_gives_a_closable_reader_and_keeps_the_first_record(finishe
 def test_raw_messages_copy_a_log_byte_for_byte(finished, tmp_path):
     path, want = finished
     copy = tmp_path / "copy.mcap"
-    with open_log(path) as log, LogWriter(copy, log.scenario, log.code_version) as writer:
+    # the same writer settings as the original (write_log: uncompressed chunks)
+    with open_log(path) as log, LogWriter(copy, log.scenario, log.code_version, compression="none") as writer:
         for message in log.raw_messages():
             writer.write_raw(message)
         writer.finish(log.run_end)
@@ -587,18 +588,71 @@ def test_version_1_logs_still_read_exactly(tmp_path):
         assert_records_equal(list(log.records())[:-1], records, stored=1)
 
 
+@pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("compression", ["lz4", "zstd", "none"])
-def test_version_2_frames_round_trip_to_float32_and_rebuild_ids(compression):
+def test_compact_frames_round_trip_to_float32_and_rebuild_ids(compression, version):
     from sim.log.format import decode_frame, encode_frame
 
     f = make_frame(3, 0.25, n=40, m=90, seed=5)
-    got = decode_frame(encode_frame(f, 2, compression), "test")
+    got = decode_frame(encode_frame(f, version, compression), "test")
     assert_records_equal([got], [f])
     # ids in another order than 0..n-1 are stored (ids outside 0..n-1 are refused on read)
     p = f.particles
     odd = Frame(f.index, f.t, Particles.from_arrays(id=p.id[::-1], x=p.x, y=p.y, vx=p.vx, vy=p.vy,
                                                     omega=p.omega, radius=p.radius), f.contacts)
-    assert decode_frame(encode_frame(odd, 2, compression), "test").particles.id.tolist() == p.id[::-1].tolist()
+    assert decode_frame(encode_frame(odd, version, compression), "test").particles.id.tolist() == p.id[::-1].tolist()
+
+
+@pytest.mark.parametrize("span", [1, 126, 127, 32766, 32767, 100_000])
+def test_version_3_stores_contact_differences_in_the_narrowest_integer_exactly(span):
+    import pyarrow as pa
+
+    from sim.frame import Contacts
+    from sim.log.format import decode_frame, encode_frame
+
+    n = span + 2
+    i = np.array([0, 0, 1, span, 1])  # not sorted: a negative difference too
+    j = np.array([1, span + 1, span, span + 1, 2])
+    c = Contacts.from_arrays(i=i, j=j, fn=np.ones(5), fn_contact=np.ones(5), fn_bond=np.zeros(5),
+                             ft=np.zeros(5), bonded=np.zeros(5))
+    z = np.zeros(n)
+    p = Particles.from_arrays(id=np.arange(n), x=z, y=z, vx=z, vy=z, omega=z, radius=np.full(n, 1e-3))
+    blob = encode_frame(Frame(0, 0.0, p, c), 3)
+    got = decode_frame(blob, "test").contacts
+    assert got.i.tolist() == i.tolist() and got.j.tolist() == j.tolist()
+    width = pa.ipc.open_stream(blob).schema.field("c_dj").type.value_type.bit_width
+    assert width == (8 if span + 1 <= 127 else 16 if span + 1 <= 32767 else 32)  # j - i up to span + 1
+
+
+def test_version_2_logs_still_read_exactly(tmp_path):
+    """A log as version 2 wrote it (lz4 buffers, uncompressed chunks) reads as it did."""
+    records = make_records(4, seed=6)
+    path = tmp_path / "v2.mcap"
+    frames = [r for r in records if isinstance(r, Frame)]
+    w = LogWriter(path, SCENARIO, CODE_VERSION, frame_version=2, compression="none")
+    for r in records:
+        w.write_record(r)
+    w.finish(RunEnd(t=frames[-1].t, frames=len(frames), status="finished"))
+    with open_log(path) as log:
+        assert log.format_version == "2"
+        assert_records_equal(list(log.records())[:-1], records)
+
+
+def test_a_default_log_compresses_its_chunks_with_zstd_and_reads_back(tmp_path):
+    from mcap.reader import make_reader
+
+    records = make_records(3, seed=8)
+    path = tmp_path / "v3.mcap"
+    w = LogWriter(path, SCENARIO, CODE_VERSION)
+    for r in records:
+        w.write_record(r)
+    w.finish()
+    with open(path, "rb") as f:
+        chunks = list(make_reader(f).get_summary().chunk_indexes)
+    assert chunks and {c.compression for c in chunks} == {"zstd"}
+    with open_log(path) as log:
+        assert log.format_version == LOG_FORMAT_VERSION == "3"
+        assert_records_equal(list(log.records())[:-1], records)
 
 
 def test_version_2_is_smaller_and_the_resolution_is_as_documented():

@@ -55,7 +55,8 @@ from ..frame import (
 
 __all__ = [
     "ARROW_ENCODING", "FRAME_SCHEMA", "FRAME_SCHEMA_NAME", "FRAME_TOPIC", "LOG_FORMAT_VERSION",
-    "READABLE_LOG_FORMATS", "FRAME_SCHEMA_V1", "FRAME_COMPRESSIONS",
+    "READABLE_LOG_FORMATS", "FRAME_SCHEMA_V1", "FRAME_SCHEMA_V2", "FRAME_COMPRESSIONS", "FRAME_VERSIONS",
+    "DEFAULT_FRAME_COMPRESSION",
     "MAGIC", "MAX_RECORD_BYTES", "METADATA_NAME", "READ_PIECE", "RUN_END_TOPIC", "SCALAR_CHANNELS",
     "SCENARIO_ATTACHMENT", "TOPICS", "TOPIC_CLASS", "LogFormatError", "LogTruncatedWarning",
     "LogWarning", "LogDamageWarning",
@@ -211,7 +212,7 @@ def _frame_schema_v1() -> pa.Schema:
 #: version-1 frames: every array as stored in memory (float64), uncompressed
 FRAME_SCHEMA_V1 = _frame_schema_v1()
 
-# --- version 2: the same frame in about a quarter of the bytes ------------------------------
+# --- versions 2 and 3: the same frame in about a quarter of the bytes -------------------------
 #
 # * floats as float32 (positions: 7.5e-9 m steps anywhere in a box within 0.125 m of its
 #   centre, 4.6e-10 m in the paper's +-8 mm overlap band around a grain -- against overlaps of
@@ -220,30 +221,54 @@ FRAME_SCHEMA_V1 = _frame_schema_v1()
 #   that the compressor sees the slowly varying sign/exponent bytes side by side;
 # * rebuilt rather than stored: ``p_id`` when it is 0..n-1 (the simulator's), ``c_fn_contact``
 #   (= fn - fn_bond); contact ``i`` as its differences along the sorted list, ``j`` as j - i;
-# * every buffer compressed (Arrow IPC buffer compression, lz4 frame by default).
+# * version 2: every buffer compressed (Arrow IPC buffer compression, lz4 frame by default);
+# * version 3 (written now): the contact differences in the narrowest signed integer that
+#   holds them (int8, int16 or int32, per frame), the buffers left uncompressed, and the whole
+#   message compressed with its MCAP chunk (zstd, :class:`sim.log.LogWriter`): one compressor
+#   over the message sees the repeated schema and the buffers together (paper frames 57.3 ->
+#   47.1 kB) and decodes in about half the time of the buffer-by-buffer lz4.
 #
-# The schema carries ``slopewatch.frame = 2``; a message without it is a version-1 frame.
+# The schema carries ``slopewatch.frame = 2`` or ``3``; a message without it is a version-1 frame.
 _V2_FLOATS = ("p_x", "p_y", "p_vx", "p_vy", "p_omega", "p_radius", "c_fn", "c_fn_bond", "c_ft")
-_V2_META = {b"slopewatch.frame": b"2"}
+_FRAME_META = b"slopewatch.frame"
+#: frame layouts a writer may choose (see docs/log-format.md)
+FRAME_VERSIONS = (1, 2, 3)
 #: frame buffer compressions a writer may choose (Arrow IPC codecs)
 FRAME_COMPRESSIONS = ("lz4", "zstd", "none")
+#: the in-message buffer compression of each compact version when none is named
+DEFAULT_FRAME_COMPRESSION = {2: "lz4", 3: "none"}
+_INT_WIDTHS = (np.int8, np.int16, np.int32)
 
 
-def _frame_schema_v2(with_id: bool) -> pa.Schema:
+def _frame_schema_v2(with_id: bool, version: int = 3, di: pa.DataType = pa.int32(),
+                     dj: pa.DataType = pa.int32()) -> pa.Schema:
     fields = [pa.field("index", pa.int64(), nullable=False), pa.field("t", pa.float64(), nullable=False)]
     if with_id:
         fields.append(pa.field("p_id", pa.list_(pa.int32()), nullable=False))
     fields += [pa.field(n, pa.list_(pa.uint8()), nullable=False) for n in _V2_FLOATS[:6]]
-    fields += [pa.field("c_di", pa.list_(pa.int32()), nullable=False),
-               pa.field("c_dj", pa.list_(pa.int32()), nullable=False)]
+    fields += [pa.field("c_di", pa.list_(di), nullable=False),
+               pa.field("c_dj", pa.list_(dj), nullable=False)]
     fields += [pa.field(n, pa.list_(pa.uint8()), nullable=False) for n in _V2_FLOATS[6:]]
     fields.append(pa.field("c_bonded", pa.list_(pa.uint8()), nullable=False))
-    return pa.schema(fields, metadata=_V2_META)
+    return pa.schema(fields, metadata={_FRAME_META: str(version).encode()})
 
 
-#: the schema written now (version 2, ids rebuilt); see docs/log-format.md
+#: the version-2 schema (ids rebuilt), as version-2 writers put it in the Schema record
+FRAME_SCHEMA_V2 = _frame_schema_v2(with_id=False, version=2)
+#: the schema written now (version 3, ids rebuilt; the contact differences at their widest,
+#: int32 -- a message may hold them narrower); see docs/log-format.md
 FRAME_SCHEMA = _frame_schema_v2(with_id=False)
 _V2_RESERVED = {"index", "t", "p_id", "c_di", "c_dj", "c_bonded", *_V2_FLOATS}
+
+
+def _narrowest(values: np.ndarray, version: int) -> np.ndarray:
+    """``values`` as int32 (version 2) or the narrowest of int8/int16/int32 holding them (3)."""
+    if version == 3 and len(values):
+        lo, hi = int(values.min()), int(values.max())
+        for dtype in _INT_WIDTHS:
+            if np.iinfo(dtype).min <= lo and hi <= np.iinfo(dtype).max:
+                return values.astype(dtype)
+    return values.astype(np.int32)
 
 
 def _list_column(values: np.ndarray) -> pa.ListArray:
@@ -286,11 +311,12 @@ def _with_extra(arrays: list, schema: pa.Schema, frame: Frame, reserved: set) ->
     return schema
 
 
-def encode_frame(frame: Frame, version: int = 2, compression: str = "lz4") -> pa.Buffer:
+def encode_frame(frame: Frame, version: int = 3, compression: str | None = None) -> pa.Buffer:
     """One Frame -> an Arrow IPC stream with one row (see the module docstring).
 
-    ``version`` 2 (the default) is the compact layout above with ``compression`` ("lz4",
-    "zstd" or "none"); version 1 stores every array as it is, uncompressed.
+    ``version`` 3 (the default) and 2 are the compact layouts above, with ``compression`` of
+    the buffers ("lz4", "zstd" or "none"; default none for 3, whose message the writer
+    compresses as a whole, lz4 for 2); version 1 stores every array as it is, uncompressed.
     """
     if version == 1:
         arrays = [pa.array([int(frame.index)], pa.int64()), pa.array([float(frame.t)], pa.float64())]
@@ -298,8 +324,9 @@ def encode_frame(frame: Frame, version: int = 2, compression: str = "lz4") -> pa
         arrays += [_list_column(getattr(frame.contacts, k)) for k, _ in _C_COLS.values()]
         schema = _with_extra(arrays, FRAME_SCHEMA_V1, frame, _RESERVED)
         return _ipc(arrays, schema, None)
-    if version != 2:
-        raise ValueError(f"frame version must be 1 or 2, got {version!r}")
+    if version not in FRAME_VERSIONS:
+        raise ValueError(f"frame version must be one of {', '.join(map(str, FRAME_VERSIONS))}, got {version!r}")
+    compression = DEFAULT_FRAME_COMPRESSION[version] if compression is None else compression
     if compression not in FRAME_COMPRESSIONS:
         raise ValueError(f"frame compression must be one of {', '.join(FRAME_COMPRESSIONS)}, got {compression!r}")
     p, c = frame.particles, frame.contacts
@@ -308,12 +335,13 @@ def encode_frame(frame: Frame, version: int = 2, compression: str = "lz4") -> pa
     if with_id:
         arrays.append(_list_column(p.id))
     arrays += [_list_column(_planes(getattr(p, n[2:]))) for n in _V2_FLOATS[:6]]
-    ci = c.i.astype(np.int32)
-    arrays += [_list_column(np.diff(ci, prepend=np.int32(0)).astype(np.int32)),
-               _list_column((c.j - c.i).astype(np.int32))]
+    ci = c.i.astype(np.int64)
+    di, dj = _narrowest(np.diff(ci, prepend=0), version), _narrowest(c.j - ci, version)
+    arrays += [_list_column(di), _list_column(dj)]
     arrays += [_list_column(_planes(getattr(c, n[2:]))) for n in _V2_FLOATS[6:]]
     arrays.append(_list_column(c.bonded))
-    schema = _with_extra(arrays, _frame_schema_v2(with_id), frame, _V2_RESERVED)
+    schema = _frame_schema_v2(with_id, version, pa.from_numpy_dtype(di.dtype), pa.from_numpy_dtype(dj.dtype))
+    schema = _with_extra(arrays, schema, frame, _V2_RESERVED)
     return _ipc(arrays, schema, None if compression == "none" else compression)
 
 
@@ -336,7 +364,7 @@ def _decode_v2(columns: dict, where: str) -> tuple[dict, dict]:
     n = f["p_x"].shape[0]
     ids = _column_numpy(columns["p_id"]) if "p_id" in columns else np.arange(n, dtype=np.int32)
     particles = {"id": ids, **{k[2:]: f[k] for k in _V2_FLOATS[:6]}}
-    ci = np.cumsum(_column_numpy(columns["c_di"]), dtype=np.int64)
+    ci = np.cumsum(_column_numpy(columns["c_di"]), dtype=np.int64)  # any integer width (v3: narrow)
     cj = ci + _column_numpy(columns["c_dj"])
     contacts = {"i": ci, "j": cj, "fn": f["c_fn"], "fn_contact": f["c_fn"] - f["c_fn_bond"],
                 "fn_bond": f["c_fn_bond"], "ft": f["c_ft"], "bonded": _column_numpy(columns["c_bonded"])}
@@ -353,7 +381,7 @@ def decode_frame(data: bytes | memoryview, where: str) -> Frame:
         if batch.num_rows != 1:
             raise LogFormatError(f"{where}: frame message has {batch.num_rows} rows, expected 1")
         names = batch.schema.names
-        v2 = (batch.schema.metadata or {}).get(b"slopewatch.frame") == b"2"
+        v2 = (batch.schema.metadata or {}).get(_FRAME_META) in (b"2", b"3")  # same columns
         need = ("index", "t", *_V2_FLOATS, "c_di", "c_dj", "c_bonded") if v2 else ("index", "t", *_P_COLS, *_C_COLS)
         missing = [n for n in need if n not in names]
         if missing:

@@ -25,7 +25,7 @@ def recover_log(source: str | os.PathLike, dest: str | os.PathLike) -> dict[str,
     # through a temporary file: a failed recovery leaves no half log at ``dest``
     with open_log(source) as log, atomic_output(dest) as tmp, \
             LogWriter(tmp, log.scenario, log.code_version,
-                      frame_version=1 if log.format_version == "1" else 2) as writer:
+                      frame_version=int(log.format_version.split(".")[0])) as writer:
         for message in log.raw_messages():
             writer.write_raw(message)
         if log.run_end is not None:

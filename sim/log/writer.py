@@ -38,9 +38,12 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 from ..frame import BondBreak, BondCount, Frame, PlateSample, ProbeSample, Record, RunEnd
 from .format import (
     ARROW_ENCODING,
+    DEFAULT_FRAME_COMPRESSION,
     FRAME_COMPRESSIONS,
     FRAME_SCHEMA,
     FRAME_SCHEMA_V1,
+    FRAME_SCHEMA_V2,
+    FRAME_VERSIONS,
     FRAME_SCHEMA_NAME,
     FRAME_TOPIC,
     LOG_FORMAT_VERSION,
@@ -228,13 +231,15 @@ class LogWriter:
         ``Scenario.to_dict()`` (SI), written first as metadata and as ``scenario.json``.
     code_version : str
         Version of the code that produced the run.
-    compression : {"none", "lz4", "zstd"}
-        MCAP chunk compression (see ``docs/log-format.md`` for the measured trade-off).
-    frame_version : {2, 1}
-        Log format version: 2 (compact frames, :func:`sim.log.format.encode_frame`) or 1
-        (float64, as version-1 readers expect).
-    frame_compression : {"lz4", "zstd", "none"}
-        Version 2: compression of each frame's buffers (in the frame message itself).
+    compression : {"zstd", "lz4", "none"}
+        MCAP chunk compression, zstd by default: with version-3 frames it is what makes them
+        small (see ``docs/log-format.md`` for the measured trade-off).
+    frame_version : {3, 2, 1}
+        Log format version: 3 (compact frames, :func:`sim.log.format.encode_frame`), 2 (the
+        same with lz4 buffers, as version-2 readers expect) or 1 (float64).
+    frame_compression : {"lz4", "zstd", "none"}, optional
+        Versions 2 and 3: compression of each frame's buffers inside the message (default lz4
+        for 2, none for 3).
 
     Every ``write_*`` call ends its own chunk and flushes it to the OS, so a reader in
     another process sees the record at once and a SIGKILL loses nothing written. Frames must
@@ -242,10 +247,13 @@ class LogWriter:
     """
 
     def __init__(self, target: str | os.PathLike | IO[bytes], scenario: dict[str, Any],
-                 code_version: str, *, compression: str = "none", frame_version: int = 2,
-                 frame_compression: str = "lz4"):
-        if frame_version not in (1, 2):
-            raise ValueError(f"frame_version must be 1 or 2, got {frame_version!r}")
+                 code_version: str, *, compression: str = "zstd", frame_version: int = 3,
+                 frame_compression: str | None = None):
+        if frame_version not in FRAME_VERSIONS:
+            raise ValueError(f"frame_version must be one of {', '.join(map(str, FRAME_VERSIONS))}, "
+                             f"got {frame_version!r}")
+        if frame_compression is None:
+            frame_compression = DEFAULT_FRAME_COMPRESSION.get(frame_version, "none")
         if frame_compression not in FRAME_COMPRESSIONS:
             raise ValueError(f"frame_compression must be one of {', '.join(FRAME_COMPRESSIONS)}, "
                              f"got {frame_compression!r}")
@@ -255,14 +263,16 @@ class LogWriter:
         scenario_json = json.dumps(json_safe(scenario), sort_keys=True, allow_nan=False)
         self._out = _McapOut(target, compression, flush_each=True)
         w = self._out.writer
-        w.add_metadata(METADATA_NAME, {"format_version": LOG_FORMAT_VERSION if frame_version == 2 else "1",
+        w.add_metadata(METADATA_NAME, {"format_version": LOG_FORMAT_VERSION if frame_version == 3
+                                       else str(frame_version),
                                        "code_version": str(code_version),
                                        "scenario": scenario_json})
         # create_time/log_time 0: no wall clock in the log (same records -> same bytes)
         w.add_attachment(create_time=0, log_time=0, name=SCENARIO_ATTACHMENT,
                          media_type="application/json", data=scenario_json.encode())
         self._frame_ch = self._out.channel(FRAME_TOPIC, FRAME_SCHEMA_NAME, ARROW_ENCODING,
-                                           (FRAME_SCHEMA if frame_version == 2 else FRAME_SCHEMA_V1)
+                                           (FRAME_SCHEMA_V1 if frame_version == 1 else
+                                            FRAME_SCHEMA_V2 if frame_version == 2 else FRAME_SCHEMA)
                                            .serialize().to_pybytes(), ARROW_ENCODING)
         self._scalar_ch = {cls: self._out.channel(topic, scalar_schema_name(cls),
                                                   SchemaEncoding.JSONSchema,
