@@ -477,7 +477,8 @@ def test_a_damaged_cached_run_log_is_not_reused(tmp_path, crack_log):
     raw = bytearray(path.read_bytes())
     raw[chunk_offsets(bytes(raw))[12] + 9 + 100] ^= 0x01
     path.write_bytes(bytes(raw))
-    with pytest.warns(RunCacheWarning, match="run.mcap: cached run log not reused .*CRC mismatch"):
+    # zstd chunks (format 3): a flipped byte fails the decompression or, past it, the CRC
+    with pytest.warns(RunCacheWarning, match="run.mcap: cached run log not reused .*(CRC mismatch|corrupt zstd chunk)"):
         assert not is_finished_log(path)
 
 

@@ -18,7 +18,7 @@ import pytest
 from tests.log_samples import CODE_VERSION, SCENARIO, as_v2, assert_records_equal, make_frame, make_records, write_log
 
 from sim import LOG_FORMAT_VERSION
-from sim.frame import BondBreak, BondCount, Frame, Particles, PlateSample, ProbeSample, RunEnd
+from sim.frame import BondBreak, BondCount, Contacts, Frame, Particles, PlateSample, ProbeSample, RunEnd
 from sim.log import (
     LogFormatError,
     LogTruncatedWarning,
@@ -131,12 +131,22 @@ def test_stock_mcap_reader_opens_our_file(finished):
     assert len(messages) == len(want)
     frames = [r for r in want if isinstance(r, Frame)]
     arrow = [m for _, c, m in messages if c.topic == "/frames"]
-    table = pa.ipc.open_stream(arrow[2].data).read_all()
-    assert table.column("t")[0].as_py() == frames[2].t
-    # version 2: a float column is its float32 bytes plane by plane (docs/log-format.md)
-    planes = table.column("c_fn").combine_chunks().flatten().to_numpy()
-    fn = np.ascontiguousarray(planes.reshape(4, -1).T).view("<f4").ravel()
-    np.testing.assert_array_equal(fn, frames[2].contacts.fn.astype(np.float32))
+    table = pa.ipc.open_stream(arrow[0].data).read_all()
+    assert table.column("t")[0].as_py() == frames[0].t
+
+    def plane_bits(table, name):  # a float column is its float32 bytes plane by plane
+        planes = table.column(name).combine_chunks().flatten().to_numpy()
+        return np.ascontiguousarray(planes.reshape(4, -1).T).view("<u4").ravel()
+
+    # a whole (key) frame: the float32 values themselves (docs/log-format.md)
+    np.testing.assert_array_equal(plane_bits(table, "c_fn").view("<f4"), frames[0].contacts.fn.astype(np.float32))
+    # the next one, a delta frame: zigzag differences of the float32 bits from the frame before
+    delta = pa.ipc.open_stream(arrow[1].data).read_all()
+    assert delta.schema.metadata[b"slopewatch.delta"] == b"0"
+    z = plane_bits(delta, "p_x")
+    d = (z >> np.uint32(1)) ^ (np.uint32(0) - (z & np.uint32(1)))
+    x0 = frames[0].particles.x.astype("<f4").view("<u4")
+    np.testing.assert_array_equal((x0 + d).view("<f4"), frames[1].particles.x.astype(np.float32))
     assert [m.log_time for m in arrow] == [round(f.t * 1e9) for f in frames]
     plates = [json.loads(m.data) for _, c, m in messages if c.topic == "/plate"]
     assert plates[1] == {"t": 0.001, "x": -0.0625, "y": 0.04 - 5e-6, "fx": 0.01, "fy": 1.5}
@@ -607,7 +617,6 @@ def test_compact_frames_round_trip_to_float32_and_rebuild_ids(compression, versi
 def test_version_3_stores_contact_differences_in_the_narrowest_integer_exactly(span):
     import pyarrow as pa
 
-    from sim.frame import Contacts
     from sim.log.format import decode_frame, encode_frame
 
     n = span + 2
@@ -681,3 +690,128 @@ def test_recovering_a_version_1_log_keeps_version_1(tmp_path):
     with open_log(dst) as log:
         assert log.format_version == "1"
         assert_records_equal(list(log.records())[:-1], records, stored=1)
+
+
+# --- version 3 delta frames ----------------------------------------------------------------
+
+
+def _delta_log(path, n_frames=75, **kw):
+    """A default (version 3) log of frames with the same 40 grains and changing contacts (new
+    pairs, lost pairs), every scalar kind between them."""
+    records = [r if not isinstance(r, Frame) else make_frame(r.index, r.t, n=40, m=90, seed=7)
+               for r in make_records(n_frames, seed=7)]
+    w = LogWriter(path, SCENARIO, CODE_VERSION, **kw)
+    for r in records:
+        w.write_record(r)
+    w.finish()
+    return records
+
+
+def test_delta_frames_read_back_exactly_in_order_and_out_of_order(tmp_path):
+    from sim.log.format import KEY_EVERY, frame_follows
+
+    path = tmp_path / "d.mcap"
+    records = _delta_log(path)
+    frames = [r for r in records if isinstance(r, Frame)]
+    with open_log(path) as log:
+        raw = [m for m in log.raw_messages() if m.topic == "/frames"]
+        # a whole frame every KEY_EVERY frames, each other one follows the frame before it
+        assert [frame_follows(m.data) for m in raw] == [None if k % KEY_EVERY == 0 else k - 1
+                                                       for k in range(len(frames))]
+        assert_records_equal(list(log.records())[:-1], records)
+        order = np.random.default_rng(3).permutation(len(frames))
+        assert_records_equal([log.frame_at(frames[k].t) for k in order], [frames[k] for k in order])
+        assert log.t_end == frames[-1].t
+        # two iterators at once share the file's decoder
+        pairs = list(zip(log.frames(), log.frames()))
+        assert_records_equal([a for a, _ in pairs], frames)
+        assert_records_equal([b for _, b in pairs], frames)
+    with open(path, "rb") as f:
+        assert_records_equal([r for r in read_stream(f) if isinstance(r, Frame)], frames)
+
+
+def test_a_frame_with_other_grains_is_stored_whole_and_a_copied_log_stays_readable(tmp_path):
+    from sim.log.format import frame_follows
+
+    path = tmp_path / "g.mcap"
+    w = LogWriter(path, SCENARIO, CODE_VERSION)
+    frames = [make_frame(0, 0.0, n=40, m=90), make_frame(1, 0.001, n=40, m=90),
+              make_frame(2, 0.002, n=41, m=90), make_frame(3, 0.003, n=41, m=90)]
+    for f in frames:
+        w.write_frame(f)
+    w.finish()
+    with open_log(path) as log:
+        assert [frame_follows(m.data) for m in log.raw_messages() if m.topic == "/frames"] == [None, 0, None, 2]
+        assert_records_equal(list(log.frames()), frames)
+        copy = tmp_path / "copy.mcap"
+        with LogWriter(copy, log.scenario, log.code_version) as c:
+            for m in log.raw_messages():
+                c.write_raw(m)
+            c.write_frame(make_frame(4, 0.004, n=41, m=90))  # after copied frames: whole
+    with open_log(copy) as log:
+        assert_records_equal(list(log.frames()), frames + [make_frame(4, 0.004, n=41, m=90)])
+
+
+def test_a_delta_frame_without_the_frame_it_follows_is_refused_or_skipped_with_a_warning(tmp_path):
+    from sim.log.format import MissingReference, decode_frame, encode_frame
+
+    f0, f1 = make_frame(0, 0.0, n=40, m=90), make_frame(1, 0.001, n=40, m=90)
+    with pytest.raises(MissingReference, match="frame 1 is stored as a difference from frame 0"):
+        decode_frame(encode_frame(f1, previous=f0), "here")
+    with pytest.raises(LogFormatError, match="difference from frame 0"):
+        decode_frame(encode_frame(f1, previous=f0), "here", make_frame(5, 0.0, n=40, m=90))
+    with pytest.raises(ValueError, match="same grains"):
+        encode_frame(make_frame(1, 0.001, n=41), previous=f0)
+    # a stream that lost a frame's chunk: the frames after it up to the next whole one are
+    # skipped with one warning, the rest is read
+    path = tmp_path / "d.mcap"
+    records = _delta_log(path, n_frames=40, compression="none")
+    frames = [r for r in records if isinstance(r, Frame)]
+    raw = bytearray(path.read_bytes())
+    from tests.test_reliability import chunk_offsets
+
+    size = lambda o: 9 + struct.unpack_from("<Q", raw, o + 1)[0]
+    # the chunks that hold a frame (the first one also holds the schemas and channels)
+    frame_chunks = [o for o in chunk_offsets(bytes(raw)) if b"slopewatch.frame" in raw[o:o + size(o)]]
+    assert len(frame_chunks) == len(frames)
+    raw[frame_chunks[3]] ^= 0x80  # frame 3's chunk becomes a "private" record
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        got = [r for r in read_stream(io.BytesIO(bytes(raw))) if isinstance(r, Frame)]
+    assert [f.index for f in got] == [0, 1, 2, *range(32, 40)]
+    assert_records_equal(got, frames[:3] + frames[32:])
+    skipped = [w for w in caught if "frames skipped up to the next whole frame" in str(w.message)]
+    assert len(skipped) == 1 and "frame 4 is stored as a difference from frame 3" in str(skipped[0].message)
+
+
+def test_sorted_contact_lists_are_stored_as_kept_and_added_pairs_exactly(tmp_path):
+    """The simulator's contact lists are sorted by pair: a delta frame stores which pairs of
+    the frame before are kept and the added ones; pairs come and go, none stay, all change."""
+    import pyarrow as pa
+
+    rng = np.random.default_rng(11)
+    pool = np.array([(i, j) for i in range(40) for j in range(i + 1, min(i + 6, 40))])
+
+    def frame(k, pick):
+        f = make_frame(k, 0.001 * k, n=40, m=len(pick), seed=k)
+        i, j = pool[pick, 0], pool[pick, 1]
+        c = f.contacts
+        return Frame(k, f.t, f.particles, Contacts.from_arrays(i=i, j=j, fn=c.fn, fn_contact=c.fn_contact,
+                                                             fn_bond=c.fn_bond, ft=c.ft, bonded=c.bonded))
+
+    picks = [np.sort(rng.choice(len(pool), 120, replace=False))]
+    for _ in range(5):
+        keep = picks[-1][rng.random(len(picks[-1])) < 0.9]
+        new = rng.choice(np.setdiff1d(np.arange(len(pool)), keep), 15, replace=False)
+        picks.append(np.sort(np.concatenate((keep, new))))
+    picks += [np.zeros(0, np.int64), picks[0], np.setdiff1d(np.arange(len(pool)), picks[0])]
+    frames = [frame(k, p) for k, p in enumerate(picks)]
+    path = tmp_path / "m.mcap"
+    with LogWriter(path, SCENARIO, CODE_VERSION) as w:
+        for f in frames:
+            w.write_frame(f)
+    with open_log(path) as log:
+        msgs = [m for m in log.raw_messages() if m.topic == "/frames"]
+        merged = [pa.ipc.open_stream(m.data).schema.metadata.get(b"slopewatch.contacts") for m in msgs]
+        assert merged == [None] + [b"merge"] * (len(frames) - 1)
+        assert_records_equal(list(log.frames()), frames)

@@ -60,7 +60,8 @@ __all__ = [
     "MAGIC", "MAX_RECORD_BYTES", "METADATA_NAME", "READ_PIECE", "RUN_END_TOPIC", "SCALAR_CHANNELS",
     "SCENARIO_ATTACHMENT", "TOPICS", "TOPIC_CLASS", "LogFormatError", "LogTruncatedWarning",
     "LogWarning", "LogDamageWarning",
-    "decode_frame", "decode_scalar", "encode_frame", "json_bytes", "json_safe", "json_schema",
+    "decode_frame", "decode_scalar", "encode_frame", "frame_follows", "frame_time", "can_follow", "KEY_EVERY",
+    "MissingReference", "json_bytes", "json_safe", "json_schema",
     "log_time_ns", "scalar_schema_name", "RawMessage",
 ]
 
@@ -258,7 +259,79 @@ FRAME_SCHEMA_V2 = _frame_schema_v2(with_id=False, version=2)
 #: the schema written now (version 3, ids rebuilt; the contact differences at their widest,
 #: int32 -- a message may hold them narrower); see docs/log-format.md
 FRAME_SCHEMA = _frame_schema_v2(with_id=False)
-_V2_RESERVED = {"index", "t", "p_id", "c_di", "c_dj", "c_bonded", *_V2_FLOATS}
+_V2_RESERVED = {"index", "t", "p_id", "c_di", "c_dj", "c_bonded", "c_kept", *_V2_FLOATS}
+
+
+#: version 3: a key frame (stored whole) at least every this many frames; the frames between
+#: are stored as differences from the frame before them (see :func:`encode_frame`)
+KEY_EVERY = 32
+_DELTA_META = b"slopewatch.delta"  # in a delta frame's schema: the index of the frame it follows
+#: the columns a version-3 delta frame stores as differences (omega is not: it changes too fast
+#: for a difference to be smaller, measured)
+_DELTA_COLUMNS = ("p_x", "p_y", "p_vx", "p_vy", "p_radius", "c_fn", "c_fn_bond", "c_ft")
+
+
+class MissingReference(LogFormatError):
+    """A version-3 delta frame came without the frame it follows (random access, or a lost chunk)."""
+
+    def __init__(self, where: str, index: int, ref: int):
+        super().__init__(f"{where}: frame {index} is stored as a difference from frame {ref}, "
+                         "which was not the frame read before it (a damaged or missing chunk)")
+        self.ref = ref
+
+
+def _bits(values: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(values, dtype="<f4").view("<u4")
+
+
+def _zigzag(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """float32 bit patterns ``a`` minus ``b`` (mod 2^32) as zigzag uint32 (small either way ->
+    small): a grain at rest gives 0, a slowly changing force a few units in the last place."""
+    d = a - b
+    return (d << np.uint32(1)) ^ (np.uint32(0) - (d >> np.uint32(31)))
+
+
+def _unzigzag(z: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return b + ((z >> np.uint32(1)) ^ (np.uint32(0) - (z & np.uint32(1))))
+
+
+def _contact_reference(ci, cj, previous: Frame) -> tuple[np.ndarray, np.ndarray]:
+    """For each contact (ci, cj): its row in ``previous``'s contacts and whether it is there."""
+    pk = (previous.contacts.i.astype(np.int64) << 32) | previous.contacts.j.astype(np.int64)
+    keys = (np.asarray(ci, np.int64) << 32) | np.asarray(cj, np.int64)
+    order = np.argsort(pk, kind="stable")
+    if not len(pk):
+        return np.zeros(len(keys), np.int64), np.zeros(len(keys), bool)
+    at = np.minimum(np.searchsorted(pk[order], keys), len(pk) - 1)
+    return order[at], pk[order][at] == keys
+
+
+def _reference_bits(name: str, previous: Frame, rows, found) -> np.ndarray:
+    """The float32 bits a delta column is taken from: the same grain, or the same pair (0 for a
+    pair the previous frame did not have)."""
+    if name.startswith("p_"):
+        return _bits(getattr(previous.particles, name[2:]))
+    before = _bits(getattr(previous.contacts, name[2:]))
+    if not len(before):
+        return np.zeros(len(rows), np.uint32)
+    return np.where(found, before[rows], 0).astype(np.uint32)
+
+
+_MERGE_META = b"slopewatch.contacts"  # "merge": the contact list as kept + added pairs
+
+
+def _keys(i, j) -> np.ndarray:
+    return (np.asarray(i, np.int64) << 32) | np.asarray(j, np.int64)
+
+
+def _strictly_sorted(keys: np.ndarray) -> bool:
+    return bool(np.all(keys[1:] > keys[:-1]))
+
+
+def can_follow(frame: Frame, previous: Frame | None) -> bool:
+    """Whether ``frame`` may be stored as a difference from ``previous``: the same grains."""
+    return (previous is not None and len(previous.particles) == len(frame.particles)
+            and np.array_equal(previous.particles.id, frame.particles.id))
 
 
 def _narrowest(values: np.ndarray, version: int) -> np.ndarray:
@@ -282,11 +355,12 @@ def _planes(values: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(b.T).reshape(-1)
 
 
-def _unplanes(planes: np.ndarray, where: str, name: str) -> np.ndarray:
+def _unplanes(planes: np.ndarray, where: str, name: str, as_float: bool = True) -> np.ndarray:
+    """(4 n,) byte planes -> (n,) float64 values (or, ``as_float=False``, their uint32 bits)."""
     if planes.shape[0] % 4:
         raise LogFormatError(f"{where}: frame column {name} has {planes.shape[0]} bytes, not whole float32s")
     b = np.ascontiguousarray(planes.reshape(4, -1).T)
-    return b.view("<f4").reshape(-1).astype(np.float64)
+    return b.view("<f4").reshape(-1).astype(np.float64) if as_float else b.view("<u4").reshape(-1)
 
 
 def _ipc(arrays: list, schema: pa.Schema, compression: str | None) -> pa.Buffer:
@@ -311,12 +385,18 @@ def _with_extra(arrays: list, schema: pa.Schema, frame: Frame, reserved: set) ->
     return schema
 
 
-def encode_frame(frame: Frame, version: int = 3, compression: str | None = None) -> pa.Buffer:
+def encode_frame(frame: Frame, version: int = 3, compression: str | None = None,
+                 previous: Frame | None = None) -> pa.Buffer:
     """One Frame -> an Arrow IPC stream with one row (see the module docstring).
 
     ``version`` 3 (the default) and 2 are the compact layouts above, with ``compression`` of
     the buffers ("lz4", "zstd" or "none"; default none for 3, whose message the writer
     compresses as a whole, lz4 for 2); version 1 stores every array as it is, uncompressed.
+
+    Version 3 with ``previous`` (the frame written just before, with the same grains:
+    :func:`can_follow`): a *delta frame*, whose :data:`_DELTA_COLUMNS` hold the zigzag
+    differences of the float32 bit patterns from the same grain / the same pair of
+    ``previous`` (exact: the decoder adds them back), marked with the previous frame's index.
     """
     if version == 1:
         arrays = [pa.array([int(frame.index)], pa.int64()), pa.array([float(frame.t)], pa.float64())]
@@ -329,18 +409,45 @@ def encode_frame(frame: Frame, version: int = 3, compression: str | None = None)
     compression = DEFAULT_FRAME_COMPRESSION[version] if compression is None else compression
     if compression not in FRAME_COMPRESSIONS:
         raise ValueError(f"frame compression must be one of {', '.join(FRAME_COMPRESSIONS)}, got {compression!r}")
+    if previous is not None and (version != 3 or not can_follow(frame, previous)):
+        raise ValueError(f"frame {frame.index}: only a version-3 frame with the same grains as the "
+                         "previous one can be stored as a difference")
     p, c = frame.particles, frame.contacts
     with_id = not np.array_equal(p.id, np.arange(len(p.id)))
     arrays = [pa.array([int(frame.index)], pa.int64()), pa.array([float(frame.t)], pa.float64())]
     if with_id:
         arrays.append(_list_column(p.id))
-    arrays += [_list_column(_planes(getattr(p, n[2:]))) for n in _V2_FLOATS[:6]]
-    ci = c.i.astype(np.int64)
-    di, dj = _narrowest(np.diff(ci, prepend=0), version), _narrowest(c.j - ci, version)
+    rows, found = _contact_reference(c.i, c.j, previous) if previous is not None else (None, None)
+
+    def floats(name: str, values: np.ndarray) -> pa.ListArray:
+        if previous is None or name not in _DELTA_COLUMNS:
+            return _list_column(_planes(values))
+        z = _zigzag(_bits(values), _reference_bits(name, previous, rows, found))
+        return _list_column(_planes(z.view("<f4")))
+
+    arrays += [floats(n, getattr(p, n[2:])) for n in _V2_FLOATS[:6]]
+    ci, cj = c.i.astype(np.int64), c.j.astype(np.int64)
+    kept = None
+    if previous is not None:
+        keys, before = _keys(ci, cj), _keys(previous.contacts.i, previous.contacts.j)
+        if _strictly_sorted(keys) and _strictly_sorted(before):
+            # both lists sorted (the simulator's): store which of the previous pairs are kept
+            # and the pairs added (a few a frame), not the whole list again
+            kept = np.isin(before, keys, assume_unique=True)
+            added = keys[~np.isin(keys, before, assume_unique=True)]
+            ci, cj = added >> 32, added & np.int64(0xFFFFFFFF)
+    di, dj = _narrowest(np.diff(ci, prepend=0), version), _narrowest(cj - ci, version)
     arrays += [_list_column(di), _list_column(dj)]
-    arrays += [_list_column(_planes(getattr(c, n[2:]))) for n in _V2_FLOATS[6:]]
+    arrays += [floats(n, getattr(c, n[2:])) for n in _V2_FLOATS[6:]]
     arrays.append(_list_column(c.bonded))
     schema = _frame_schema_v2(with_id, version, pa.from_numpy_dtype(di.dtype), pa.from_numpy_dtype(dj.dtype))
+    if previous is not None:
+        meta = {**schema.metadata, _DELTA_META: str(int(previous.index)).encode()}
+        if kept is not None:
+            arrays.append(_list_column(kept.astype(np.uint8)))
+            schema = schema.append(pa.field("c_kept", pa.list_(pa.uint8()), nullable=False))
+            meta[_MERGE_META] = b"merge"
+        schema = schema.with_metadata(meta)
     schema = _with_extra(arrays, schema, frame, _V2_RESERVED)
     return _ipc(arrays, schema, None if compression == "none" else compression)
 
@@ -358,26 +465,73 @@ def _column_numpy(column: pa.Array) -> np.ndarray:
         return column.to_numpy(zero_copy_only=False)
 
 
-def _decode_v2(columns: dict, where: str) -> tuple[dict, dict]:
-    """The version-2 columns -> the particle and contact arrays of :mod:`sim.frame`."""
-    f = {n: _unplanes(_column_numpy(columns[n]), where, n) for n in _V2_FLOATS}
+def _decode_v2(columns: dict, where: str, previous: Frame | None = None,
+               merge: bool = False) -> tuple[dict, dict]:
+    """The version-2/3 columns -> the particle and contact arrays of :mod:`sim.frame`
+    (``previous``: the frame a delta frame follows, checked by the caller)."""
+    ci = np.cumsum(_column_numpy(columns["c_di"]), dtype=np.int64)  # any integer width (v3: narrow)
+    cj = ci + _column_numpy(columns["c_dj"])
+    if merge:  # the previous frame's pairs that are kept, and the added ones, in key order
+        before = _keys(previous.contacts.i, previous.contacts.j)
+        kept = _column_numpy(columns["c_kept"]) if "c_kept" in columns else np.zeros(0, np.uint8)
+        if len(kept) != len(before):
+            raise LogFormatError(f"{where}: frame column c_kept has {len(kept)} values, the frame it "
+                                 f"follows {len(before)} contacts")
+        keys = np.sort(np.concatenate((before[kept != 0], _keys(ci, cj))))
+        ci, cj = keys >> 32, keys & np.int64(0xFFFFFFFF)
+    rows, found = _contact_reference(ci, cj, previous) if previous is not None else (None, None)
+    f = {}
+    for name in _V2_FLOATS:
+        values = _unplanes(_column_numpy(columns[name]), where, name, as_float=False)
+        if previous is not None and name in _DELTA_COLUMNS:
+            ref = _reference_bits(name, previous, rows, found)
+            if len(ref) != len(values):
+                raise LogFormatError(f"{where}: frame column {name} has {len(values)} values, the "
+                                     f"frame it follows {len(ref)}")
+            values = _unzigzag(values, ref)
+        f[name] = values.view("<f4").astype(np.float64)
     n = f["p_x"].shape[0]
     ids = _column_numpy(columns["p_id"]) if "p_id" in columns else np.arange(n, dtype=np.int32)
     particles = {"id": ids, **{k[2:]: f[k] for k in _V2_FLOATS[:6]}}
-    ci = np.cumsum(_column_numpy(columns["c_di"]), dtype=np.int64)  # any integer width (v3: narrow)
-    cj = ci + _column_numpy(columns["c_dj"])
     contacts = {"i": ci, "j": cj, "fn": f["c_fn"], "fn_contact": f["c_fn"] - f["c_fn_bond"],
                 "fn_bond": f["c_fn_bond"], "ft": f["c_ft"], "bonded": _column_numpy(columns["c_bonded"])}
     return particles, contacts
 
 
-def decode_frame(data: bytes | memoryview, where: str) -> Frame:
-    """Arrow IPC message -> Frame; arrays are read-only zero-copy views where possible."""
+def _aligned(data: bytes | memoryview) -> memoryview:
     view = memoryview(data)
     if np.frombuffer(view, np.uint8, count=min(1, len(view))).ctypes.data % 8:
         view = memoryview(bytes(view))  # Arrow buffers must be 8-byte aligned to view them
+    return view
+
+
+def frame_follows(data: bytes | memoryview) -> int | None:
+    """The index of the frame a version-3 delta frame follows (None for a whole frame), from the
+    message's schema alone."""
     try:
-        batch = pa.ipc.open_stream(pa.py_buffer(view)).read_next_batch()
+        ref = (pa.ipc.open_stream(pa.py_buffer(_aligned(data))).schema.metadata or {}).get(_DELTA_META)
+    except pa.ArrowException:
+        return None  # decode_frame reports it
+    return None if ref is None else int(ref)
+
+
+def frame_time(data: bytes | memoryview, where: str) -> float:
+    """A frame message's ``t`` (s), without decoding its arrays (any version: ``t`` is stored
+    as it is, also in a delta frame)."""
+    try:
+        return float(pa.ipc.open_stream(pa.py_buffer(_aligned(data))).read_next_batch().column("t")[0].as_py())
+    except (pa.ArrowException, KeyError, IndexError, TypeError) as exc:
+        raise LogFormatError(f"{where}: bad frame message ({str(exc).splitlines()[0]})") from None
+
+
+def decode_frame(data: bytes | memoryview, where: str, previous: Frame | None = None) -> Frame:
+    """Arrow IPC message -> Frame; arrays are read-only zero-copy views where possible.
+
+    A version-3 delta frame needs ``previous``, the frame read just before it (the one it
+    follows); without it, or with another frame, :class:`MissingReference` is raised.
+    """
+    try:
+        batch = pa.ipc.open_stream(pa.py_buffer(_aligned(data))).read_next_batch()
         if batch.num_rows != 1:
             raise LogFormatError(f"{where}: frame message has {batch.num_rows} rows, expected 1")
         names = batch.schema.names
@@ -387,8 +541,17 @@ def decode_frame(data: bytes | memoryview, where: str) -> Frame:
         if missing:
             raise LogFormatError(f"{where}: frame message lacks column(s) {', '.join(missing)}")
         columns = {n: batch.column(k) for k, n in enumerate(names)}
+        ref = (batch.schema.metadata or {}).get(_DELTA_META)
+        if ref is not None:
+            try:
+                ref = int(ref)
+            except ValueError:
+                raise LogFormatError(f"{where}: bad frame reference {ref!r}") from None
+            if previous is None or previous.index != ref:
+                raise MissingReference(where, int(columns["index"][0].as_py()), ref)
         if v2:
-            particles, contacts = _decode_v2(columns, where)
+            merge = (batch.schema.metadata or {}).get(_MERGE_META) == b"merge" and ref is not None
+            particles, contacts = _decode_v2(columns, where, previous if ref is not None else None, merge)
         else:
             particles = {field: _column_numpy(columns[n]) for n, (field, _) in _P_COLS.items()}
             contacts = {field: _column_numpy(columns[n]) for n, (field, _) in _C_COLS.items()}

@@ -47,7 +47,10 @@ from .format import (
     LogDamageWarning,
     LogTruncatedWarning,
     LogWarning,
+    MissingReference,
     RawMessage,
+    frame_follows,
+    frame_time,
     log_time_ns,
 )
 from .parser import ChunkRef, Cursor, Decoder, Message, ShortRecord, Splitter
@@ -246,9 +249,33 @@ class LogFile(ReaderBase):
     def _decode_ref(self, ref: ChunkRef, channels: set[int] | None = None) -> Iterator[Record]:
         for msg in self._messages(ref):
             if channels is None or msg.channel in channels:
-                record = self._decoder.decode(msg)
+                try:
+                    record = self._decoder.decode(msg)
+                except MissingReference as exc:  # read out of order (frame_at, a second iterator)
+                    self._decoder.last_frame = self._frame_before(ref, exc)
+                    record = self._decoder.decode(msg)
                 if record is not None:
                     yield record
+
+    def _frame_before(self, ref: ChunkRef, missing: MissingReference) -> Frame:
+        """The frame a delta frame at the start of chunk ``ref`` follows: decoded forward from
+        the last whole (key) frame before it, at most :data:`~sim.log.format.KEY_EVERY` frames."""
+        k = next((n for n, r in enumerate(self._frame_refs) if r.offset == ref.offset), 0)
+        first = k - 1
+        while first > 0:
+            msgs = [m for m in self._messages(self._frame_refs[first]) if m.channel in self._frame_ch]
+            if msgs and frame_follows(msgs[0].data) is None:
+                break
+            first -= 1
+        self._decoder.last_frame = None
+        for r in self._frame_refs[max(first, 0):k]:
+            for msg in self._messages(r):
+                if msg.channel in self._frame_ch:
+                    self._decoder.decode(msg)
+        last = self._decoder.last_frame
+        if last is None or last.index != missing.ref:
+            raise missing
+        return last
 
     @property
     def finished(self) -> bool:
@@ -296,19 +323,21 @@ class LogFile(ReaderBase):
         return [r for ref in self._refs if ref.channels is None or ref.channels & wanted
                 for r in self._decode_ref(ref, wanted)]
 
-    def _frame_near(self, k: int, last: bool) -> Frame:
-        frames = list(self._decode_ref(self._frame_refs[k], self._frame_ch))
-        return frames[-1 if last else 0]  # type: ignore[return-value]
+    def _frame_time(self, k: int, last: bool) -> float:
+        """``t`` of the first or last frame of frame chunk k, read without decoding the frame
+        (a delta frame would need the frames before it)."""
+        msgs = [m for m in self._messages(self._frame_refs[k]) if m.channel in self._frame_ch]
+        return frame_time(msgs[-1 if last else 0].data, msgs[-1 if last else 0].where)
 
     @functools.cached_property
     def t_start(self) -> float | None:
         """Time of the first frame, s (None without frames)."""
-        return self._frame_near(0, False).t if self._frame_refs else None
+        return self._frame_time(0, False) if self._frame_refs else None
 
     @functools.cached_property
     def t_end(self) -> float | None:
         """Time of the last frame, s (None without frames)."""
-        return self._frame_near(len(self._frame_refs) - 1, True).t if self._frame_refs else None
+        return self._frame_time(len(self._frame_refs) - 1, True) if self._frame_refs else None
 
     def frame_at(self, t: float) -> Frame:
         """The last frame at or before ``t`` (s), found through the chunk index.

@@ -26,7 +26,7 @@ from typing import Iterator
 
 from mcap.opcode import Opcode
 
-from ..frame import Record
+from ..frame import Frame, Record
 from .format import (
     FRAME_TOPIC,
     MAGIC,
@@ -256,6 +256,8 @@ class Decoder:
         self.scenario_attachment: bytes | None = None
         #: private/unknown records skipped after the slopewatch metadata
         self.unknown_records = 0
+        #: the frame decoded last: a version-3 delta frame is decoded against it
+        self.last_frame: Frame | None = None
 
     def _corrupt(self, what: str, offset: int) -> LogFormatError:
         return LogFormatError(f"{self.name}: corrupt {what} record at byte {offset}")
@@ -378,7 +380,8 @@ class Decoder:
         if channel is None:
             raise LogFormatError(f"{msg.where}: message on unknown channel {msg.channel}")
         if channel.topic == FRAME_TOPIC:
-            return decode_frame(msg.data, msg.where)
+            self.last_frame = decode_frame(msg.data, msg.where, self.last_frame)
+            return self.last_frame
         cls = TOPIC_CLASS.get(channel.topic)
         return None if cls is None else decode_scalar(cls, msg.data, msg.where)
 

@@ -43,7 +43,15 @@ from pathlib import Path
 from typing import IO, Any, Iterator, Protocol, runtime_checkable
 
 from ..frame import Frame, Record, RunEnd
-from .format import READABLE_LOG_FORMATS, READ_PIECE, SCENARIO_ATTACHMENT, LogFormatError, LogTruncatedWarning
+from .format import (
+    READABLE_LOG_FORMATS,
+    READ_PIECE,
+    SCENARIO_ATTACHMENT,
+    LogDamageWarning,
+    LogFormatError,
+    LogTruncatedWarning,
+    MissingReference,
+)
 from .parser import Decoder, Splitter
 
 __all__ = ["LogFollower", "LogReader", "LogStream", "follow_log", "read_stream"]
@@ -160,17 +168,26 @@ class SequentialReader(ReaderBase):
 
     def _loop(self) -> Iterator[Record]:
         splitter, decoder = self._splitter, self._decoder
+        gap = False  # inside a run of delta frames whose reference was lost
         for data in self._pieces():
             splitter.feed(data)
             for offset, opcode, body in splitter.records():
                 for msg in decoder.consume(offset, opcode, body):
                     if self.scenario is None:
                         self._set_meta(decoder.meta or {}, decoder.scenario_attachment)
-                    record = decoder.decode(msg)
+                    try:
+                        record = decoder.decode(msg)
+                    except MissingReference as exc:  # the frame it follows was lost (damage)
+                        if not gap:
+                            warnings.warn(LogDamageWarning(f"{exc}; frames skipped up to the next "
+                                                           "whole frame"), stacklevel=3)
+                        gap = True
+                        continue
                     if record is None:
                         continue
                     if isinstance(record, Frame):
                         self.frame_count += 1
+                        gap = False
                     yield record
                     if isinstance(record, RunEnd):
                         self.finished = True

@@ -53,7 +53,9 @@ from .format import (
     SCALAR_CHANNELS,
     SCENARIO_ATTACHMENT,
     TOPIC_CLASS,
+    KEY_EVERY,
     RawMessage,
+    can_follow,
     encode_frame,
     json_bytes,
     json_safe,
@@ -282,6 +284,10 @@ class LogWriter:
         self.frames = 0
         self.t = 0.0  # s, time of the latest record
         self._last_frame_t = -math.inf
+        # version 3: the frame written last, which the next one is stored as a difference
+        # from, and the frames since the last whole (key) frame
+        self._previous: Frame | None = None
+        self._since_key = 0
 
     @property
     def finished(self) -> bool:
@@ -294,8 +300,11 @@ class LogWriter:
         if not frame.t >= self._last_frame_t:
             raise ValueError(f"frame {frame.index}: t = {frame.t} s is before the previous frame "
                              f"({self._last_frame_t} s); frames must be in time order")
+        previous = self._previous if self._since_key < KEY_EVERY - 1 and can_follow(frame, self._previous) else None
         self._out.write(self._frame_ch, frame.t,
-                        encode_frame(frame, self._frame_version, self._frame_compression))
+                        encode_frame(frame, self._frame_version, self._frame_compression, previous))
+        if self._frame_version == 3:
+            self._previous, self._since_key = frame, (self._since_key + 1 if previous is not None else 0)
         self._last_frame_t = frame.t
         self.frames += 1
         self.t = max(self.t, frame.t)
@@ -345,6 +354,7 @@ class LogWriter:
         self._out.write(channel, 0.0, message.data, log_time=message.log_time)
         if message.topic == FRAME_TOPIC:
             self.frames += 1
+            self._previous = None  # a frame written after a copied one starts whole
 
     def finish(self, run_end: RunEnd | None = None) -> None:
         """Write the end-of-run marker and the summary (index); safe to call twice.
