@@ -143,19 +143,31 @@ def bench_options(frames: list[Frame]) -> list[dict]:
         "v2 = + float32 byte planes, none": lambda f: encode_frame(f, 2, "none"),
         "v2 = + float32 byte planes, lz4 (v2 default)": lambda f: encode_frame(f, 2, "lz4"),
         "v2 = + float32 byte planes, zstd": lambda f: encode_frame(f, 2, "zstd"),
-        "v3 = v2 + narrow differences, none": lambda f: encode_frame(f, 3, "none"),
+        "v3 whole frames, none": lambda f: encode_frame(f, 3, "none"),
         # as the writer stores it: the message compressed with its chunk (zstd level 3)
-        "v3 + zstd chunk (default)": lambda f: _Chunk(zstandard.compress(encode_frame(f, 3).to_pybytes())),
-        "v3 + lz4 chunk": lambda f: _Chunk(lz4.frame.compress(encode_frame(f, 3).to_pybytes()), "lz4"),
+        "v3 whole frames + zstd chunk": lambda f: _Chunk(zstandard.compress(encode_frame(f, 3).to_pybytes())),
+        "v3 whole frames + lz4 chunk": lambda f: _Chunk(lz4.frame.compress(encode_frame(f, 3).to_pybytes()), "lz4"),
+        # every frame a difference from the one before (the writer: 31 of every 32)
+        "v3 delta frames + zstd chunk (default)": "delta",
     }
     rows = []
     for name, enc in options.items():
-        blobs = [enc(f) for f in frames]
+        if enc == "delta":
+            def enc(f, prev=None):
+                return _Chunk(zstandard.compress(encode_frame(f, 3, previous=prev).to_pybytes()))
+            blobs = [enc(f, p) for p, f in zip(frames, frames[1:])]
+            last, prev = frames[-1], frames[-2]
+            encode = lambda: enc(last, prev)
+            dec = lambda b: decode_frame(b.decompress(), "bench", as_read[-2])
+            as_read = [decode_frame(encode_frame(f), "bench") for f in frames[-2:]]
+        else:
+            blobs = [enc(f) for f in frames]
+            encode = lambda: enc(frames[-1])
+            dec = (lambda b: decode_frame(b.decompress() if isinstance(b, _Chunk) else b, "bench")) if \
+                name.startswith("v") else (lambda b: pa.ipc.open_stream(b).read_next_batch())
         full = name.startswith("v")  # our decoder; the steps only unpack the Arrow stream
-        dec = (lambda b: decode_frame(b.decompress() if isinstance(b, _Chunk) else b, "bench")) if full else (
-            lambda b: pa.ipc.open_stream(b).read_next_batch())
         rows.append({"option": name, "bytes_per_frame": float(np.mean([b.size for b in blobs])),
-                     "encode_ms": _per_call(lambda: enc(frames[-1]), min(len(frames), 50)) * 1e3,
+                     "encode_ms": _per_call(encode, min(len(frames), 50)) * 1e3,
                      "decode_ms": _per_call(lambda: dec(blobs[-1]), min(len(frames), 50)) * 1e3,
                      "decode": "decode_frame" if full else "arrow only"})
     base = rows[0]["bytes_per_frame"]

@@ -295,15 +295,37 @@ def _unzigzag(z: np.ndarray, b: np.ndarray) -> np.ndarray:
     return b + ((z >> np.uint32(1)) ^ (np.uint32(0) - (z & np.uint32(1))))
 
 
+_MERGE_META = b"slopewatch.contacts"  # "merge": the contact list as kept + added pairs
+
+
+def _keys(i, j) -> np.ndarray:
+    return (np.asarray(i, np.int64) << 32) | np.asarray(j, np.int64)
+
+
+def _strictly_sorted(keys: np.ndarray) -> bool:
+    return bool(np.all(keys[1:] > keys[:-1]))
+
+
 def _contact_reference(ci, cj, previous: Frame) -> tuple[np.ndarray, np.ndarray]:
     """For each contact (ci, cj): its row in ``previous``'s contacts and whether it is there."""
-    pk = (previous.contacts.i.astype(np.int64) << 32) | previous.contacts.j.astype(np.int64)
-    keys = (np.asarray(ci, np.int64) << 32) | np.asarray(cj, np.int64)
-    order = np.argsort(pk, kind="stable")
+    pk = _keys(previous.contacts.i, previous.contacts.j)
+    keys = _keys(ci, cj)
     if not len(pk):
         return np.zeros(len(keys), np.int64), np.zeros(len(keys), bool)
+    if _strictly_sorted(pk):  # the simulator's lists: no sort needed
+        at = np.minimum(np.searchsorted(pk, keys), len(pk) - 1)
+        return at, pk[at] == keys
+    order = np.argsort(pk, kind="stable")
     at = np.minimum(np.searchsorted(pk[order], keys), len(pk) - 1)
     return order[at], pk[order][at] == keys
+
+
+def _in_sorted(keys: np.ndarray, sorted_keys: np.ndarray) -> np.ndarray:
+    """Which of ``keys`` are in the strictly sorted ``sorted_keys`` (binary search)."""
+    if not len(sorted_keys):
+        return np.zeros(len(keys), bool)
+    at = np.minimum(np.searchsorted(sorted_keys, keys), len(sorted_keys) - 1)
+    return sorted_keys[at] == keys
 
 
 def _reference_bits(name: str, previous: Frame, rows, found) -> np.ndarray:
@@ -315,17 +337,6 @@ def _reference_bits(name: str, previous: Frame, rows, found) -> np.ndarray:
     if not len(before):
         return np.zeros(len(rows), np.uint32)
     return np.where(found, before[rows], 0).astype(np.uint32)
-
-
-_MERGE_META = b"slopewatch.contacts"  # "merge": the contact list as kept + added pairs
-
-
-def _keys(i, j) -> np.ndarray:
-    return (np.asarray(i, np.int64) << 32) | np.asarray(j, np.int64)
-
-
-def _strictly_sorted(keys: np.ndarray) -> bool:
-    return bool(np.all(keys[1:] > keys[:-1]))
 
 
 def can_follow(frame: Frame, previous: Frame | None) -> bool:
@@ -433,8 +444,8 @@ def encode_frame(frame: Frame, version: int = 3, compression: str | None = None,
         if _strictly_sorted(keys) and _strictly_sorted(before):
             # both lists sorted (the simulator's): store which of the previous pairs are kept
             # and the pairs added (a few a frame), not the whole list again
-            kept = np.isin(before, keys, assume_unique=True)
-            added = keys[~np.isin(keys, before, assume_unique=True)]
+            kept = _in_sorted(before, keys)
+            added = keys[~_in_sorted(keys, before)]
             ci, cj = added >> 32, added & np.int64(0xFFFFFFFF)
     di, dj = _narrowest(np.diff(ci, prepend=0), version), _narrowest(cj - ci, version)
     arrays += [_list_column(di), _list_column(dj)]
