@@ -266,9 +266,10 @@ _V2_RESERVED = {"index", "t", "p_id", "c_di", "c_dj", "c_bonded", "c_kept", *_V2
 #: are stored as differences from the frame before them (see :func:`encode_frame`)
 KEY_EVERY = 32
 _DELTA_META = b"slopewatch.delta"  # in a delta frame's schema: the index of the frame it follows
-#: the columns a version-3 delta frame stores as differences (omega is not: it changes too fast
-#: for a difference to be smaller, measured)
-_DELTA_COLUMNS = ("p_x", "p_y", "p_vx", "p_vy", "p_radius", "c_fn", "c_fn_bond", "c_ft")
+#: the columns a version-3 delta frame stores as differences (not the velocities and spins: they
+#: change too fast for a difference to be much smaller -- 3 % for vx, vy, larger for omega,
+#: measured -- and each difference costs decoding time on the alarm's path)
+_DELTA_COLUMNS = ("p_x", "p_y", "p_radius", "c_fn", "c_fn_bond", "c_ft")
 
 
 class MissingReference(LogFormatError):
@@ -336,7 +337,9 @@ def _reference_bits(name: str, previous: Frame, rows, found) -> np.ndarray:
     before = _bits(getattr(previous.contacts, name[2:]))
     if not len(before):
         return np.zeros(len(rows), np.uint32)
-    return np.where(found, before[rows], 0).astype(np.uint32)
+    out = before[rows]
+    out[~found] = 0
+    return out
 
 
 def can_follow(frame: Frame, previous: Frame | None) -> bool:
@@ -444,8 +447,9 @@ def encode_frame(frame: Frame, version: int = 3, compression: str | None = None,
         if _strictly_sorted(keys) and _strictly_sorted(before):
             # both lists sorted (the simulator's): store which of the previous pairs are kept
             # and the pairs added (a few a frame), not the whole list again
-            kept = _in_sorted(before, keys)
-            added = keys[~_in_sorted(keys, before)]
+            kept = np.zeros(len(before), bool)
+            kept[rows[found]] = True  # (rows, found: each pair's row in the previous list)
+            added = keys[~found]
             ci, cj = added >> 32, added & np.int64(0xFFFFFFFF)
     di, dj = _narrowest(np.diff(ci, prepend=0), version), _narrowest(cj - ci, version)
     arrays += [_list_column(di), _list_column(dj)]
@@ -488,9 +492,17 @@ def _decode_v2(columns: dict, where: str, previous: Frame | None = None,
         if len(kept) != len(before):
             raise LogFormatError(f"{where}: frame column c_kept has {len(kept)} values, the frame it "
                                  f"follows {len(before)} contacts")
-        keys = np.sort(np.concatenate((before[kept != 0], _keys(ci, cj))))
+        kept_rows = np.flatnonzero(kept)
+        both = np.concatenate((before[kept_rows], _keys(ci, cj)))
+        order = np.argsort(both, kind="stable")  # two sorted runs: a merge
+        keys = both[order]
         ci, cj = keys >> 32, keys & np.int64(0xFFFFFFFF)
-    rows, found = _contact_reference(ci, cj, previous) if previous is not None else (None, None)
+        found = order < len(kept_rows)  # a kept pair, and its row in the previous list
+        rows = kept_rows[np.where(found, order, 0)] if len(kept_rows) else np.zeros(len(keys), np.int64)
+    elif previous is not None:
+        rows, found = _contact_reference(ci, cj, previous)
+    else:
+        rows = found = None
     f = {}
     for name in _V2_FLOATS:
         values = _unplanes(_column_numpy(columns[name]), where, name, as_float=False)
