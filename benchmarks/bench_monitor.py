@@ -26,7 +26,7 @@ Scale (``--scale``, issue 12): the whole pile of a slope 4x, 16x and 64x the pap
 estimator (wall and CPU, median over seeds), and its error against the exact value where the
 exact one is still feasible (4x and 16x: every node searched by the same kernel, which the
 tests check against igraph; 64x with ``--exact-64``, minutes), with the coverage of its stated
-error over the seeds. The paper-size exact path (igraph) is timed at 4x for comparison.
+error over the seeds. The paper-size exact path (graph_metrics) is timed at 4x for comparison.
 
 Usage: ``python benchmarks/bench_monitor.py [--json] [--frames N] [--live-frames N] [--pace S]
 [--scale [--factors 4,16,64] [--seeds N] [--sources K] [--exact-64]]``
@@ -193,7 +193,7 @@ def scale(factors: list[int], seeds: int, sources: int | None, exact_64: bool, t
         if f == 4:
             t0 = time.perf_counter()
             graph_metrics(ig.Graph(n=n, edges=e.tolist()))
-            row["exact_igraph_ms_per_frame"] = round(1e3 * (time.perf_counter() - t0), 1)
+            row["exact_ms_per_frame"] = round(1e3 * (time.perf_counter() - t0), 1)  # graph_metrics
         out["rows"].append(row)
     return out
 

@@ -815,3 +815,16 @@ def test_sorted_contact_lists_are_stored_as_kept_and_added_pairs_exactly(tmp_pat
         merged = [pa.ipc.open_stream(m.data).schema.metadata.get(b"slopewatch.contacts") for m in msgs]
         assert merged == [None] + [b"merge"] * (len(frames) - 1)
         assert_records_equal(list(log.frames()), frames)
+
+
+def test_frame_at_moving_forward_continues_from_the_frame_it_holds(tmp_path):
+    path = tmp_path / "d.mcap"
+    frames = [r for r in _delta_log(path) if isinstance(r, Frame)]
+    with open_log(path) as log:
+        decoded = []
+        real = log._decoder.decode
+        log._decoder.decode = lambda msg: decoded.append(1) or real(msg)
+        assert_records_equal([log.frame_at(f.t) for f in frames[40:50]], frames[40:50])
+        # frame 40: a first try (it follows 39), the key frame 32 and 33..39, itself again;
+        # then one decode each
+        assert len(decoded) == 1 + 8 + 1 + 9

@@ -77,6 +77,9 @@ class LogFile(ReaderBase):
         Byte offset where a crashed/cut file ends (after its last complete record).
     """
 
+    #: offset of the chunk whose last frame the decoder holds (a delta frame may follow it)
+    _last_frame_chunk = -1
+
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
         self.name = str(self.path)
@@ -247,31 +250,46 @@ class LogFile(ReaderBase):
         return self._decoder.consume(ref.offset, opcode, body)
 
     def _decode_ref(self, ref: ChunkRef, channels: set[int] | None = None) -> Iterator[Record]:
-        for msg in self._messages(ref):
+        msgs = self._messages(ref)
+        frame_ch = getattr(self, "_frame_ch", ())  # (not known yet while the file is opened)
+        last_frame_msg = max((n for n, m in enumerate(msgs) if m.channel in frame_ch), default=-1)
+        for n, msg in enumerate(msgs):
             if channels is None or msg.channel in channels:
                 try:
                     record = self._decoder.decode(msg)
                 except MissingReference as exc:  # read out of order (frame_at, a second iterator)
                     self._decoder.last_frame = self._frame_before(ref, exc)
                     record = self._decoder.decode(msg)
+                if n == last_frame_msg:  # the decoder now holds this chunk's last frame
+                    self._last_frame_chunk = ref.offset
                 if record is not None:
                     yield record
 
+    @functools.cached_property
+    def _frame_pos(self) -> dict[int, int]:
+        return {r.offset: k for k, r in enumerate(self._frame_refs)}
+
     def _frame_before(self, ref: ChunkRef, missing: MissingReference) -> Frame:
         """The frame a delta frame at the start of chunk ``ref`` follows: decoded forward from
-        the last whole (key) frame before it, at most :data:`~sim.log.format.KEY_EVERY` frames."""
-        k = next((n for n, r in enumerate(self._frame_refs) if r.offset == ref.offset), 0)
+        the last whole (key) frame before it, at most :data:`~sim.log.format.KEY_EVERY` frames,
+        or from the frame decoded last when that lies between (frame_at moving forward)."""
+        k = self._frame_pos.get(ref.offset, 0)
+        held = self._frame_pos.get(self._last_frame_chunk, -1) if self._decoder.last_frame is not None else -1
         first = k - 1
-        while first > 0:
+        while first >= 0:
+            if first == held:  # continue from the frame the decoder holds
+                first += 1
+                break
             msgs = [m for m in self._messages(self._frame_refs[first]) if m.channel in self._frame_ch]
             if msgs and frame_follows(msgs[0].data) is None:
+                self._decoder.last_frame = None
                 break
             first -= 1
-        self._decoder.last_frame = None
         for r in self._frame_refs[max(first, 0):k]:
             for msg in self._messages(r):
                 if msg.channel in self._frame_ch:
                     self._decoder.decode(msg)
+            self._last_frame_chunk = r.offset
         last = self._decoder.last_frame
         if last is None or last.index != missing.ref:
             raise missing
