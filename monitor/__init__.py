@@ -1,7 +1,8 @@
 """slopewatch.monitor: force-chain networks, per-region metrics, detectors and the online loop.
 
-The monitor reads frames only through :mod:`sim.log`; it imports numba only for regions bigger
-than :data:`monitor.metrics.EXACT_MAX_NODES` grains (:mod:`monitor.sampled`). Public names
+The monitor reads frames only through :mod:`sim.log`; it imports numba for its graph kernels
+(:mod:`monitor.kernels`: the exact distance histograms, the sampled searches) when it computes
+its first region's metrics, never the simulator's engine. Public names
 are re-exported here and imported on first use (PEP 562), so ``slopewatch monitor --help``
 does not pay for igraph.
 """

@@ -23,8 +23,9 @@ All path-based numbers come from one distance histogram per component (integer c
 the pairs at each hop distance), computed exactly by a bit-parallel breadth-first search from
 64 grains to a machine word (:func:`monitor.kernels.distance_histograms`, numba; count for
 count igraph's ``path_length_hist``, tested): about N E / 64 word operations per diameter
-step, 3.7 ms a frame for all five regions of a 1637-grain pile against 24 ms with igraph's
-one search per node. Components and clustering still come from igraph. Above
+step: all five regions of a 1637-grain pile in 3.7 ms a frame against 15.9 ms with igraph's
+one search per node (``benchmarks/bench_monitor.py``, docs/monitor.md). Components and
+clustering still come from igraph. Above
 :data:`EXACT_MAX_NODES` grains :func:`region_metrics` estimates the shortest-path numbers
 from a few seeded breadth-first searches instead (:mod:`monitor.sampled`, with stated
 errors); every region of the paper's pile is below it, so the paper's validation is computed
