@@ -289,14 +289,16 @@ def test_offline_file_stream_and_live_follow_are_identical(scenario, log_path, t
     assert not math.isnan(live[0]["avg_degree"])
 
 
-def test_monitoring_a_log_never_imports_numba(log_path):
+def test_monitoring_a_log_never_imports_the_engine(log_path):
+    # the monitor's own numba kernels (monitor.kernels) yes, the simulator's DEM no
     code = ("import sys; from monitor.online import Monitor, run; from sim.log import open_records; "
             "import itertools; "
             f"records, s = open_records({str(log_path)!r}); run(itertools.islice(records, 8), Monitor(s)); "
-            "print('numba' in sys.modules)")
+            "print(sorted(m for m in sys.modules if m.startswith(('sim.kernels.', 'sim.engine')) "
+            "and m != 'sim.kernels.layer'))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "False"
+    assert out.stdout.strip() == "[]"
 
 
 @pytest.mark.slow
@@ -365,3 +367,16 @@ def test_live_run_gives_the_same_events_and_restores_gc(log_path):
 
     assert monitored(LagMeter()) == monitored(None)
     assert gc.isenabled() and gc.get_freeze_count() == 0
+
+
+def test_the_live_warm_up_says_nothing():
+    """prepare_live runs the frame path on a stand-in pile that leaves regions empty: no
+    RegionWarning (or anything else) may reach the user before the run has started."""
+    import warnings
+
+    from monitor.online import prepare_live
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        prepare_live(load_scenario("paper"))
+    assert [str(w.message) for w in caught] == []

@@ -155,11 +155,11 @@ def test_sim_run_onto_a_log_another_simulator_writes_is_refused(runner, tmp_path
 def test_a_failed_export_leaves_no_partial_tables(runner, log, tmp_path):
     raw = bytearray(log.read_bytes())
     late = chunk_offsets(bytes(raw))[-5]
-    raw[late + 9 + 60] ^= 0xFF  # inside a late chunk: the CRC fails halfway through the export
+    raw[late + 9 + 60] ^= 0xFF  # inside a late chunk: it fails (zstd or CRC) halfway through the export
     log.write_bytes(bytes(raw))
     out = tmp_path / "export"
     out.mkdir()
-    one_line_error(runner.invoke(main, ["log", "export", str(log), "--out", str(out)]), "CRC mismatch")
+    one_line_error(runner.invoke(main, ["log", "export", str(log), "--out", str(out)]), f"chunk at byte {late}: ")
     assert list(out.iterdir()) == []
 
 
@@ -477,7 +477,8 @@ def test_a_damaged_cached_run_log_is_not_reused(tmp_path, crack_log):
     raw = bytearray(path.read_bytes())
     raw[chunk_offsets(bytes(raw))[12] + 9 + 100] ^= 0x01
     path.write_bytes(bytes(raw))
-    with pytest.warns(RunCacheWarning, match="run.mcap: cached run log not reused .*CRC mismatch"):
+    # zstd chunks (format 3): a flipped byte fails the decompression or, past it, the CRC
+    with pytest.warns(RunCacheWarning, match="run.mcap: cached run log not reused .*(CRC mismatch|corrupt zstd chunk)"):
         assert not is_finished_log(path)
 
 
