@@ -202,6 +202,7 @@ class Engine:
         self._torque = np.zeros(n)
         self._plate_f = np.zeros((n, 2))
         self._plate = np.zeros(7)  # on, x, y0, width, speed, duration, t0
+        self._gptr = None  # no neighbour list yet
         self._set_bonds(np.zeros((0, 2), np.int32), np.zeros(0, np.int8), np.zeros((0, 3)),
                         np.zeros((0, 2)), np.zeros((0, 3)))
         self._rebuild(carry=False)
@@ -290,9 +291,9 @@ class Engine:
         while left > 0:
             ks.run_steps(left, self._k, self._t_origin, CHECK_EVERY, self._pos, self._vel, self._omega,
                          self._radius, self._mass, self._inertia, self._fixed, self._pair_i, self._pair_j,
-                         self._pair_hist, self._pair_out, self._gptr, self._gcodes, self._bond_ij,
-                         self._bond_status, self._bond_state, self._bond_rep, self._bond_out,
-                         self._bond_break, self._bptr, self._bcodes, self._wall_xi, self._force,
+                         self._pair_k, self._pair_hist, self._pair_slot, self._bond_ij, self._bond_status,
+                         self._bond_state, self._bond_rep, self._bond_slot, self._bond_break,
+                         self._slot_ptr, self._slots, self._wall_xi, self._force,
                          self._torque, self._plate_f, self._ref_pos, self._prm, out)
             done, status, culprit = int(out[0]), int(out[1]), int(out[2])
             self._k += done
@@ -314,15 +315,30 @@ class Engine:
                 f"(kinetic energy exploding)")
 
     def _rebuild(self, carry: bool) -> None:
-        n = self._pos.shape[0]
         ptr, pi, pj = nb.build_pairs(self._pos, self._radius, self._skin)
         hist = np.zeros((pj.shape[0], 4))
         if carry:
             nb.carry_pair_arrays(self._ptr, self._pair_j, self._pair_hist, ptr, pj, hist)
-        self._ptr, self._pair_i, self._pair_j, self._pair_hist = ptr, pi, pj, hist
-        self._pair_out = np.zeros((pj.shape[0], 4))
-        self._gptr, self._gcodes = nb.gather_index(n, pi, pj)
+        self._set_pairs(ptr, pi, pj, hist)
         self._ref_pos = self._pos.copy()
+
+    def _set_pairs(self, ptr, pi, pj, hist) -> None:
+        """Install a neighbour list with its history, and what the step derives from it."""
+        self._ptr, self._pair_i, self._pair_j, self._pair_hist = ptr, pi, pj, hist
+        self._pair_k = ks.pair_constants(pi, pj, self._radius, self._mass)
+        self._gptr, self._gcodes = nb.gather_index(self.n_particles, pi, pj)
+        self._index_slots()
+
+    def _index_slots(self) -> None:
+        """The gather slots of the current pairs and bonds (:func:`sim.kernels.neighbours.slot_index`).
+
+        Slots start at -0.0, which adds nothing to a sum: a broken bond's are never written.
+        """
+        if self._gptr is None:  # the constructor installs the bonds before the first list
+            return
+        self._slot_ptr, self._pair_slot, self._bond_slot = nb.slot_index(
+            self._gptr, self._gcodes, self._bptr, self._bcodes, self._pair_i.shape[0], self._bond_ij.shape[0])
+        self._slots = np.full((int(self._slot_ptr[-1]), 4), -0.0)
 
     def _refresh_reports(self) -> None:
         """Evaluate the contact and bond forces of the current state without touching it (so
@@ -330,9 +346,9 @@ class Engine:
         hist = self._pair_hist.copy()
         status = self._bond_status.copy()
         ks.pair_bond_pass(self.t, self._pos, self._vel, self._omega, self._radius, self._mass,
-                          self._inertia, self._pair_i, self._pair_j, hist, self._pair_out,
+                          self._inertia, self._pair_i, self._pair_j, self._pair_k, hist, self._pair_slot,
                           self._bond_ij, status, self._bond_state.copy(), self._bond_rep,
-                          self._bond_out, self._bond_break.copy(), self._prm)
+                          self._bond_slot, self._bond_break.copy(), self._slots.copy(), self._prm)
         # keep the reported forces, not the history increments of this trial evaluation
         self._pair_hist[:, 1:] = hist[:, 1:]
 
@@ -344,8 +360,8 @@ class Engine:
         self._bond_state = np.ascontiguousarray(state, np.float64)
         self._bond_rep = np.ascontiguousarray(rep, np.float64)
         self._bond_break = np.ascontiguousarray(brk, np.float64)
-        self._bond_out = np.zeros((ij.shape[0], 4))
         self._bptr, self._bcodes = nb.gather_index(n, self._bond_ij[:, 0].copy(), self._bond_ij[:, 1].copy())
+        self._index_slots()
 
     def form_bonds(self, gap: float) -> int:
         """Bond every pair whose surfaces are within ``gap`` (m) of touching; returns how many.
@@ -539,12 +555,9 @@ class Engine:
         e._k = int(k) if e.dt == dt_saved else 0
         e._t_origin = t_origin if e.dt == dt_saved else t_origin + int(k) * dt_saved
         e.steps = int(steps)
-        e._ptr = np.ascontiguousarray(g["pair_ptr"], np.int64)
-        e._pair_i = np.ascontiguousarray(g["pair_i"], np.int32)
-        e._pair_j = np.ascontiguousarray(g["pair_j"], np.int32)
-        e._pair_hist = np.array(g["pair_hist"], np.float64)
-        e._pair_out = np.zeros((e._pair_j.shape[0], 4))
-        e._gptr, e._gcodes = nb.gather_index(e.n_particles, e._pair_i, e._pair_j)
+        e._set_pairs(np.ascontiguousarray(g["pair_ptr"], np.int64),
+                     np.ascontiguousarray(g["pair_i"], np.int32),
+                     np.ascontiguousarray(g["pair_j"], np.int32), np.array(g["pair_hist"], np.float64))
         e._ref_pos = np.array(g["ref_pos"], np.float64)
         e._wall_xi = np.array(g["wall_xi"], np.float64)
         e._plate_f = np.array(g["plate_f"], np.float64)
@@ -555,7 +568,6 @@ class Engine:
             bond_state = np.column_stack([bond_state, (g["bond_status"] != 0).astype(np.float64)])
         e._set_bonds(g["bond_ij"], g["bond_status"], bond_state, g["bond_rep"], g["bond_break"])
         e._reported = np.array(g["bond_reported"], np.bool_)
-        e._bond_out = np.zeros((e._bond_ij.shape[0], 4))
         return e
 
 

@@ -138,9 +138,9 @@ def kernel_step(eng, t):
     e = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in vars(eng).items()}
     out = np.zeros(3, np.int64)
     ks.run_steps(1, 0, t, 1000, e["_pos"], e["_vel"], e["_omega"], e["_radius"], e["_mass"], e["_inertia"],
-                 e["_fixed"], e["_pair_i"], e["_pair_j"], e["_pair_hist"], e["_pair_out"], e["_gptr"],
-                 e["_gcodes"], e["_bond_ij"], e["_bond_status"], e["_bond_state"], e["_bond_rep"],
-                 e["_bond_out"], e["_bond_break"], e["_bptr"], e["_bcodes"], e["_wall_xi"], e["_force"],
+                 e["_fixed"], e["_pair_i"], e["_pair_j"], e["_pair_k"], e["_pair_hist"], e["_pair_slot"],
+                 e["_bond_ij"], e["_bond_status"], e["_bond_state"], e["_bond_rep"], e["_bond_slot"],
+                 e["_bond_break"], e["_slot_ptr"], e["_slots"], e["_wall_xi"], e["_force"],
                  e["_torque"], e["_plate_f"], e["_ref_pos"], e["_prm"], out)
     return e, out
 

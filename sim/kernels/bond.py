@@ -67,6 +67,30 @@ def bond_failure(fn, ft, mb, area, inertia, radius, sigma_c, tau_c):
     return BROKEN_SHEAR
 
 
+#: relative margin of :func:`bond_clearly_holds`: far above the few-ulp difference between a
+#: reciprocal product and a division, far below any stress a bond is ever loaded to near its strength
+CLEAR_MARGIN = 1e-9
+
+
+@jit_inline
+def bond_clearly_holds(fn, ft, mb, inv_area, r_over_i, sigma_c, tau_c):
+    """True when the bond's stresses are below ``(1 - CLEAR_MARGIN)`` times its strengths,
+    computed without dividing (``inv_area = 1/A``, ``r_over_i = R_B/I``).
+
+    The step asks this before :func:`bond_damage`: when it is True, the exact ratios of
+    :func:`bond_failure` and :func:`bond_damage` are both < 1 (the products differ from the
+    divisions by a few ulp of ``|F_n|/A + |M_b| R_B/I``, which the margin term covers even
+    under cancellation), so the answer is "intact, damage unchanged" in either, bit for bit.
+    When it is False (near the strength, or NaN) the exact functions decide.
+    """
+    a = -fn * inv_area
+    b = abs(mb) * r_over_i
+    tau = abs(ft) * inv_area
+    keep = 1.0 - CLEAR_MARGIN
+    return (a + b + CLEAR_MARGIN * (abs(a) + b) < keep * sigma_c
+            and tau * (1.0 + CLEAR_MARGIN) < keep * tau_c)
+
+
 @jit_inline
 def bond_damage(fn, ft, mb, area, inertia, radius, sigma_c, tau_c, softening, damage):
     """``(mode, damage)`` of a bond with elastic forces ``(fn, ft, mb)`` and its damage so far.

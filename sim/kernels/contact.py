@@ -57,6 +57,11 @@ def wall_contact(x, y, vx, vy, w, r, m, qx, qy, wvx, wvy, xi, e_star, g_star, da
     """
     dx = x - qx
     dy = y - qy
+    # most grains are far from every wall: skip the square root when one coordinate alone
+    # puts the body beyond the radius (then dist > r for sure and the answer is the same zeros)
+    far = r * (1.0 + 1e-9)
+    if abs(dx) > far or abs(dy) > far:
+        return 0.0, 0.0, 0.0, 0.0, 0.0
     dist = math.sqrt(dx * dx + dy * dy)
     delta = r - dist
     if delta <= 0.0 or dist == 0.0:

@@ -147,3 +147,30 @@ def max_displacement2(pos, ref):
         dy = pos[k, 1] - ref[k, 1]
         d2 = max(d2, dx * dx + dy * dy)
     return d2
+
+
+@jit
+def slot_index(gptr, gcodes, bptr, bcodes, n_pairs, n_bonds):
+    """Where pass 1 writes each pair's and bond's share of the forces for pass 2 to sum.
+
+    Particle k's slots are ``slot_ptr[k]:slot_ptr[k+1]``: its pairs in the order of the gather
+    index ``(gptr, gcodes)`` (increasing partner id), then its bonds in the order of
+    ``(bptr, bcodes)``, so pass 2 sums a contiguous run in the same order as walking the two
+    gather indexes would. Returns ``(slot_ptr (n+1,), pair_slot (P, 2), bond_slot (B, 2))``
+    (int64; column 0 the slot of the pair's i, column 1 of its j).
+    """
+    n = gptr.shape[0] - 1
+    slot_ptr = np.zeros(n + 1, np.int64)
+    for k in range(n):
+        slot_ptr[k + 1] = slot_ptr[k] + (gptr[k + 1] - gptr[k]) + (bptr[k + 1] - bptr[k])
+    pair_slot = np.empty((n_pairs, 2), np.int64)
+    bond_slot = np.empty((n_bonds, 2), np.int64)
+    for k in range(n):
+        s = slot_ptr[k]
+        for e in range(gptr[k], gptr[k + 1]):
+            pair_slot[gcodes[e] >> 1, gcodes[e] & 1] = s
+            s += 1
+        for e in range(bptr[k], bptr[k + 1]):
+            bond_slot[bcodes[e] >> 1, bcodes[e] & 1] = s
+            s += 1
+    return slot_ptr, pair_slot, bond_slot

@@ -31,10 +31,11 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 from . import params as P
 from ._jit import jit, jit_inline, jit_parallel
-from .bond import INTACT, bond_damage, bond_damping, bond_update
+from .bond import INTACT, bond_clearly_holds, bond_damage, bond_damping, bond_update
 from .contact import hertz_mindlin, wall_contact
 
 #: status codes of :func:`run_steps`
@@ -57,7 +58,21 @@ def plate_bottom(prm, t):
 
 
 @jit_inline
-def _pair_force(p, pos, vel, omega, radius, mass, pair_i, pair_j, pair_hist, pair_out, prm):
+def _put_slots(slots, si, sj, fx, fy, tq_i, tq_j, fn):
+    """One pair's or bond's share of the gather: ``(fx, fy)`` is the force on j (i gets its
+    negative), torques on i and j, and the compressive contact normal force (0 for a bond)."""
+    slots[si, 0] = -fx
+    slots[si, 1] = -fy
+    slots[si, 2] = tq_i
+    slots[si, 3] = fn
+    slots[sj, 0] = fx
+    slots[sj, 1] = fy
+    slots[sj, 2] = tq_j
+    slots[sj, 3] = fn
+
+
+@jit_inline
+def _pair_force(p, pos, vel, omega, radius, pair_i, pair_j, pair_k, pair_hist, pair_slot, slots, prm):
     i = pair_i[p]
     j = pair_j[p]
     dx = pos[j, 0] - pos[i, 0]
@@ -69,10 +84,7 @@ def _pair_force(p, pos, vel, omega, radius, mass, pair_i, pair_j, pair_hist, pai
         pair_hist[p, 1] = 0.0
         pair_hist[p, 2] = 0.0
         pair_hist[p, 3] = 0.0
-        pair_out[p, 0] = 0.0
-        pair_out[p, 1] = 0.0
-        pair_out[p, 2] = 0.0
-        pair_out[p, 3] = 0.0
+        _put_slots(slots, pair_slot[p, 0], pair_slot[p, 1], 0.0, 0.0, 0.0, 0.0, 0.0)
         return
     nx = dx / d
     ny = dy / d
@@ -87,23 +99,20 @@ def _pair_force(p, pos, vel, omega, radius, mass, pair_i, pair_j, pair_hist, pai
     rvy = vel[j, 1] - vel[i, 1] - spin * ty
     vn = rvx * nx + rvy * ny
     vt = rvx * tx + rvy * ty
-    r_star = radius[i] * radius[j] / (radius[i] + radius[j])
-    m_star = mass[i] * mass[j] / (mass[i] + mass[j])
-    fn, ft, xi = hertz_mindlin(delta, vn, vt, pair_hist[p, 0], r_star, m_star, prm[P.E_STAR],
+    fn, ft, xi = hertz_mindlin(delta, vn, vt, pair_hist[p, 0], pair_k[p, 0], pair_k[p, 1], prm[P.E_STAR],
                                prm[P.G_STAR], prm[P.DAMP], prm[P.MU], prm[P.DT])
+    fn_c = max(fn, 0.0)
     pair_hist[p, 0] = xi
-    pair_hist[p, 1] = max(fn, 0.0)
+    pair_hist[p, 1] = fn_c
     pair_hist[p, 2] = ft
     pair_hist[p, 3] = 1.0
-    pair_out[p, 0] = fn * nx + ft * tx
-    pair_out[p, 1] = fn * ny + ft * ty
-    pair_out[p, 2] = -arm_i * ft
-    pair_out[p, 3] = -arm_j * ft
+    _put_slots(slots, pair_slot[p, 0], pair_slot[p, 1], fn * nx + ft * tx, fn * ny + ft * ty,
+               -arm_i * ft, -arm_j * ft, fn_c)
 
 
 @jit_inline
 def _bond_force(b, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_status, bond_state,
-                bond_rep, bond_out, bond_break, prm):
+                bond_rep, bond_slot, bond_break, slots, inv_area, r_over_i, prm):
     if bond_status[b] != INTACT:
         return
     i = bond_ij[b, 0]
@@ -130,8 +139,12 @@ def _bond_force(b, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_stat
     kn_i = prm[P.BOND_KN] * prm[P.BOND_INERTIA]
     fn, ft, mb = bond_update(bond_state[b, 0], bond_state[b, 1], bond_state[b, 2], vn, vt, dw,
                              kn_a, kt_a, kn_i, prm[P.DT])
-    mode, damage = bond_damage(fn, ft, mb, area, prm[P.BOND_INERTIA], prm[P.BOND_RADIUS],
-                               prm[P.BOND_SIGMA], prm[P.BOND_TAU], prm[P.BOND_SOFTENING], bond_state[b, 3])
+    if bond_clearly_holds(fn, ft, mb, inv_area, r_over_i, prm[P.BOND_SIGMA], prm[P.BOND_TAU]):
+        mode, damage = INTACT, bond_state[b, 3]
+    else:
+        mode, damage = bond_damage(fn, ft, mb, area, prm[P.BOND_INERTIA], prm[P.BOND_RADIUS],
+                                   prm[P.BOND_SIGMA], prm[P.BOND_TAU], prm[P.BOND_SOFTENING],
+                                   bond_state[b, 3])
     if mode != INTACT:
         bond_status[b] = mode
         bond_break[b, 0] = t
@@ -142,79 +155,84 @@ def _bond_force(b, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_stat
         bond_state[b, 3] = 1.0
         bond_rep[b, 0] = 0.0
         bond_rep[b, 1] = 0.0
+        # from now on the bond's slots hold -0.0, which adds nothing to any sum (x + -0.0 is x
+        # for every x, -0.0 included): the same sums as leaving the broken bond out
         for c in range(4):
-            bond_out[b, c] = 0.0
+            slots[bond_slot[b, 0], c] = -0.0
+            slots[bond_slot[b, 1], c] = -0.0
         return
     bond_state[b, 0] = fn
     bond_state[b, 1] = ft
     bond_state[b, 2] = mb
     bond_state[b, 3] = damage
-    m_star = mass[i] * mass[j] / (mass[i] + mass[j])
-    i_star = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
-    dfn, dft, dmb = bond_damping(vn, vt, dw, m_star, i_star, kn_a, kt_a, kn_i, prm[P.BOND_ZETA])
+    zeta = prm[P.BOND_ZETA]
+    if zeta != 0.0:  # undamped bonds (the paper's) skip the two divisions of m* and I*
+        m_star = mass[i] * mass[j] / (mass[i] + mass[j])
+        i_star = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
+        dfn, dft, dmb = bond_damping(vn, vt, dw, m_star, i_star, kn_a, kt_a, kn_i, zeta)
+    else:
+        dfn, dft, dmb = 0.0, 0.0, 0.0
     keep = 1.0 - damage  # a softened bond transmits (1 - D) of its elastic and damping forces
     fn = keep * (fn + dfn)
     ft = keep * (ft + dft)
     mb = keep * (mb + dmb)
     bond_rep[b, 0] = fn
     bond_rep[b, 1] = ft
-    bond_out[b, 0] = fn * nx + ft * tx
-    bond_out[b, 1] = fn * ny + ft * ty
-    bond_out[b, 2] = -arm_i * ft - mb
-    bond_out[b, 3] = -arm_j * ft + mb
+    _put_slots(slots, bond_slot[b, 0], bond_slot[b, 1], fn * nx + ft * tx, fn * ny + ft * ty,
+               -arm_i * ft - mb, -arm_j * ft + mb, 0.0)
 
 
 @jit_parallel
-def pair_bond_pass(t, pos, vel, omega, radius, mass, inertia, pair_i, pair_j, pair_hist,
-                   pair_out, bond_ij, bond_status, bond_state, bond_rep, bond_out, bond_break,
-                   prm):
-    """Pass 1 at time ``t`` (s): every pair's contact force and every intact bond's force.
+def pair_bond_pass(t, pos, vel, omega, radius, mass, inertia, pair_i, pair_j, pair_k, pair_hist,
+                   pair_slot, bond_ij, bond_status, bond_state, bond_rep, bond_slot, bond_break,
+                   slots, prm):
+    """Pass 1 at time ``t`` (s): every pair's contact force and every intact bond's force,
+    each written to its two gather slots (:func:`sim.kernels.neighbours.slot_index`).
 
+    ``pair_k (P, 2)`` holds each pair's constants R* and m* (:func:`pair_constants`).
     Updates the histories in place and may break bonds (see :mod:`sim.kernels.bond`).
     """
     n_p = pair_i.shape[0]
     n_b = bond_ij.shape[0]
+    # reciprocals for the bonds' division-free strength check (bond_clearly_holds)
+    inv_area = 1.0 / prm[P.BOND_AREA]
+    r_over_i = prm[P.BOND_RADIUS] / prm[P.BOND_INERTIA]
     for k in numba.prange(n_p + n_b):
         if k < n_p:
-            _pair_force(k, pos, vel, omega, radius, mass, pair_i, pair_j, pair_hist, pair_out, prm)
+            _pair_force(k, pos, vel, omega, radius, pair_i, pair_j, pair_k, pair_hist, pair_slot,
+                        slots, prm)
         else:
             _bond_force(k - n_p, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_status,
-                        bond_state, bond_rep, bond_out, bond_break, prm)
+                        bond_state, bond_rep, bond_slot, bond_break, slots, inv_area, r_over_i, prm)
+
+
+@jit
+def pair_constants(pair_i, pair_j, radius, mass):
+    """``(P, 2)``: each pair's effective radius R* and mass m* (m, kg), fixed while the
+    neighbour list lives, so the step does not divide for them (same expressions, same bits)."""
+    k = np.empty((pair_i.shape[0], 2))
+    for p in range(pair_i.shape[0]):
+        i = pair_i[p]
+        j = pair_j[p]
+        k[p, 0] = radius[i] * radius[j] / (radius[i] + radius[j])
+        k[p, 1] = mass[i] * mass[j] / (mass[i] + mass[j])
+    return k
 
 
 @jit_inline
-def _gather_one(k, t, pos, vel, omega, radius, mass, pair_hist, pair_out, gptr, gcodes, bond_out,
-                bond_status, bptr, bcodes, wall_xi, force, torque, plate_f, prm):
+def _gather_one(k, t, pos, vel, omega, radius, mass, slot_ptr, slots, wall_xi, force, torque,
+                plate_f, prm):
     """Total force and torque on grain k; returns the rolling-resistance torque, N m."""
     fx = 0.0
     fy = 0.0
     tq = 0.0
     fn_sum = 0.0
-    for e in range(gptr[k], gptr[k + 1]):
-        code = gcodes[e]
-        p = code >> 1
-        if code & 1:
-            fx += pair_out[p, 0]
-            fy += pair_out[p, 1]
-            tq += pair_out[p, 3]
-        else:
-            fx -= pair_out[p, 0]
-            fy -= pair_out[p, 1]
-            tq += pair_out[p, 2]
-        fn_sum += pair_hist[p, 1]
-    for e in range(bptr[k], bptr[k + 1]):
-        code = bcodes[e]
-        b = code >> 1
-        if bond_status[b] != INTACT:
-            continue
-        if code & 1:
-            fx += bond_out[b, 0]
-            fy += bond_out[b, 1]
-            tq += bond_out[b, 3]
-        else:
-            fx -= bond_out[b, 0]
-            fy -= bond_out[b, 1]
-            tq += bond_out[b, 2]
+    # k's pairs in partner order, then its bonds in partner order (sim.kernels.neighbours.slot_index)
+    for e in range(slot_ptr[k], slot_ptr[k + 1]):
+        fx += slots[e, 0]
+        fy += slots[e, 1]
+        tq += slots[e, 2]
+        fn_sum += slots[e, 3]
     x = pos[k, 0]
     y = pos[k, 1]
     vx = vel[k, 0]
@@ -274,9 +292,8 @@ def _gather_one(k, t, pos, vel, omega, radius, mass, pair_hist, pair_out, gptr, 
 
 
 @jit_parallel
-def particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, pair_hist, pair_out, gptr,
-                  gcodes, bond_out, bond_status, bptr, bcodes, wall_xi, force, torque, plate_f,
-                  ref_pos, prm):
+def particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, slot_ptr, slots, wall_xi, force,
+                  torque, plate_f, ref_pos, prm):
     """Pass 2: gather forces on every grain at time ``t``, then advance it one step.
 
     Returns how many grains have moved more than the rebuild distance since ``ref_pos``.
@@ -286,8 +303,8 @@ def particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, pair_hist, p
     lim2 = prm[P.REBUILD_DISP2]
     moved = 0
     for k in numba.prange(n):
-        roll = _gather_one(k, t, pos, vel, omega, radius, mass, pair_hist, pair_out, gptr, gcodes,
-                           bond_out, bond_status, bptr, bcodes, wall_xi, force, torque, plate_f, prm)
+        roll = _gather_one(k, t, pos, vel, omega, radius, mass, slot_ptr, slots, wall_xi, force,
+                           torque, plate_f, prm)
         if not fixed[k]:
             vel[k, 0] += dt * force[k, 0] / mass[k]
             vel[k, 1] += dt * force[k, 1] / mass[k]
@@ -329,9 +346,9 @@ def check_state(pos, vel, omega, prm):
 
 @jit
 def run_steps(n_steps, step0, t_origin, check_every, pos, vel, omega, radius, mass, inertia, fixed,
-              pair_i, pair_j, pair_hist, pair_out, gptr, gcodes, bond_ij, bond_status, bond_state,
-              bond_rep, bond_out, bond_break, bptr, bcodes, wall_xi, force, torque, plate_f, ref_pos,
-              prm, out):
+              pair_i, pair_j, pair_k, pair_hist, pair_slot, bond_ij, bond_status, bond_state,
+              bond_rep, bond_slot, bond_break, slot_ptr, slots, wall_xi, force, torque, plate_f,
+              ref_pos, prm, out):
     """Take up to ``n_steps`` steps from global step ``step0`` (time ``t_origin + step dt``).
 
     Stops early after a step that needs a neighbour-list rebuild (status REBUILD) or when the
@@ -344,11 +361,11 @@ def run_steps(n_steps, step0, t_origin, check_every, pos, vel, omega, radius, ma
     s = 0
     while s < n_steps:
         t = t_origin + (step0 + s) * dt
-        pair_bond_pass(t, pos, vel, omega, radius, mass, inertia, pair_i, pair_j, pair_hist, pair_out,
-                       bond_ij, bond_status, bond_state, bond_rep, bond_out, bond_break, prm)
-        moved = particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, pair_hist, pair_out,
-                              gptr, gcodes, bond_out, bond_status, bptr, bcodes, wall_xi, force,
-                              torque, plate_f, ref_pos, prm)
+        pair_bond_pass(t, pos, vel, omega, radius, mass, inertia, pair_i, pair_j, pair_k, pair_hist,
+                       pair_slot, bond_ij, bond_status, bond_state, bond_rep, bond_slot, bond_break,
+                       slots, prm)
+        moved = particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, slot_ptr, slots,
+                              wall_xi, force, torque, plate_f, ref_pos, prm)
         s += 1
         if (step0 + s) % check_every == 0 or s == n_steps or moved > 0:
             status, culprit = check_state(pos, vel, omega, prm)
