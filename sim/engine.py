@@ -291,7 +291,8 @@ class Engine:
         while left > 0:
             ks.run_steps(left, self._k, self._t_origin, CHECK_EVERY, self._pos, self._vel, self._omega,
                          self._radius, self._mass, self._inertia, self._fixed, self._pair_i, self._pair_j,
-                         self._pair_k, self._pair_hist, self._pair_slot, self._bond_ij, self._bond_status,
+                         self._pair_k, self._pair_hist, self._pair_slot, self._pair_bond, self._lone_bonds,
+                         self._bond_ij, self._bond_status,
                          self._bond_state, self._bond_rep, self._bond_slot, self._bond_break,
                          self._slot_ptr, self._slots, self._wall_xi, self._force,
                          self._torque, self._plate_f, self._ref_pos, self._prm, out)
@@ -330,12 +331,15 @@ class Engine:
         self._index_slots()
 
     def _index_slots(self) -> None:
-        """The gather slots of the current pairs and bonds (:func:`sim.kernels.neighbours.slot_index`).
+        """The gather slots of the current pairs and bonds (:func:`sim.kernels.neighbours.slot_index`)
+        and which bond goes with which pair (:func:`sim.kernels.neighbours.pair_bonds`).
 
         Slots start at -0.0, which adds nothing to a sum: a broken bond's are never written.
         """
         if self._gptr is None:  # the constructor installs the bonds before the first list
             return
+        self._pair_bond, self._lone_bonds = nb.pair_bonds(self._ptr, self._pair_j, self._bond_ij,
+                                                          self._bond_status)
         self._slot_ptr, self._pair_slot, self._bond_slot = nb.slot_index(
             self._gptr, self._gcodes, self._bptr, self._bcodes, self._pair_i.shape[0], self._bond_ij.shape[0])
         self._slots = np.full((int(self._slot_ptr[-1]), 4), -0.0)
@@ -347,7 +351,7 @@ class Engine:
         status = self._bond_status.copy()
         ks.pair_bond_pass(self.t, self._pos, self._vel, self._omega, self._radius, self._mass,
                           self._inertia, self._pair_i, self._pair_j, self._pair_k, hist, self._pair_slot,
-                          self._bond_ij, status, self._bond_state.copy(), self._bond_rep,
+                          self._pair_bond, self._lone_bonds, self._bond_ij, status, self._bond_state.copy(), self._bond_rep,
                           self._bond_slot, self._bond_break.copy(), self._slots.copy(), self._prm)
         # keep the reported forces, not the history increments of this trial evaluation
         self._pair_hist[:, 1:] = hist[:, 1:]

@@ -174,3 +174,39 @@ def slot_index(gptr, gcodes, bptr, bcodes, n_pairs, n_bonds):
             bond_slot[bcodes[e] >> 1, bcodes[e] & 1] = s
             s += 1
     return slot_ptr, pair_slot, bond_slot
+
+
+@jit
+def pair_bonds(ptr, pair_j, bond_ij, bond_status):
+    """Which intact bond goes with which pair of the list: ``(pair_bond (P,), lone (L,))``.
+
+    ``pair_bond[p]`` is the bond joining the grains of pair p (``i < j``), -1 for none;
+    ``lone`` lists the intact bonds whose grains are not a pair of the list (stretched
+    beyond its reach), in bond order. Broken bonds are in neither. int32.
+    """
+    pair_bond = np.full(pair_j.shape[0], -1, np.int32)
+    lone = np.empty(bond_ij.shape[0], np.int32)
+    n_lone = 0
+    for b in range(bond_ij.shape[0]):
+        if bond_status[b] != 0:
+            continue
+        i = bond_ij[b, 0]
+        j = bond_ij[b, 1]
+        found = -1
+        if 0 <= i < ptr.shape[0] - 1:
+            lo = ptr[i]
+            hi = ptr[i + 1]
+            while lo < hi:  # the row is sorted by j
+                mid = (lo + hi) // 2
+                if pair_j[mid] < j:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if lo < ptr[i + 1] and pair_j[lo] == j:
+                found = lo
+        if found >= 0:
+            pair_bond[found] = b
+        else:
+            lone[n_lone] = b
+            n_lone += 1
+    return pair_bond, lone[:n_lone].copy()

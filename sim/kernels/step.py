@@ -72,12 +72,16 @@ def _put_slots(slots, si, sj, fx, fy, tq_i, tq_j, fn):
 
 
 @jit_inline
-def _pair_force(p, pos, vel, omega, radius, pair_i, pair_j, pair_k, pair_hist, pair_slot, slots, prm):
-    i = pair_i[p]
-    j = pair_j[p]
+def _separation(i, j, pos):
+    """``(dx, dy, d)``: the vector from grain i to grain j and its length, m."""
     dx = pos[j, 0] - pos[i, 0]
     dy = pos[j, 1] - pos[i, 1]
-    d = math.sqrt(dx * dx + dy * dy)
+    return dx, dy, math.sqrt(dx * dx + dy * dy)
+
+
+@jit_inline
+def _pair_force(p, i, j, dx, dy, d, vel, omega, radius, pair_k, pair_hist, pair_slot, slots, prm):
+    """The contact of pair p = (i, j), centres ``(dx, dy)`` apart at distance d."""
     delta = radius[i] + radius[j] - d
     if delta < 0.0 or d == 0.0:
         pair_hist[p, 0] = 0.0
@@ -111,15 +115,9 @@ def _pair_force(p, pos, vel, omega, radius, pair_i, pair_j, pair_k, pair_hist, p
 
 
 @jit_inline
-def _bond_force(b, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_status, bond_state,
-                bond_rep, bond_slot, bond_break, slots, inv_area, r_over_i, prm):
-    if bond_status[b] != INTACT:
-        return
-    i = bond_ij[b, 0]
-    j = bond_ij[b, 1]
-    dx = pos[j, 0] - pos[i, 0]
-    dy = pos[j, 1] - pos[i, 1]
-    d = math.sqrt(dx * dx + dy * dy)
+def _bond_force(b, i, j, dx, dy, d, t, pos, vel, omega, radius, mass, inertia, bond_status,
+                bond_state, bond_rep, bond_slot, bond_break, slots, inv_area, r_over_i, prm):
+    """The intact bond b between grains i and j, centres ``(dx, dy)`` apart at distance d."""
     nx = dx / d
     ny = dy / d
     tx = -ny
@@ -184,25 +182,37 @@ def _bond_force(b, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_stat
 
 @jit_parallel
 def pair_bond_pass(t, pos, vel, omega, radius, mass, inertia, pair_i, pair_j, pair_k, pair_hist,
-                   pair_slot, bond_ij, bond_status, bond_state, bond_rep, bond_slot, bond_break,
-                   slots, prm):
+                   pair_slot, pair_bond, lone_bonds, bond_ij, bond_status, bond_state, bond_rep,
+                   bond_slot, bond_break, slots, prm):
     """Pass 1 at time ``t`` (s): every pair's contact force and every intact bond's force,
     each written to its two gather slots (:func:`sim.kernels.neighbours.slot_index`).
 
-    ``pair_k (P, 2)`` holds each pair's constants R* and m* (:func:`pair_constants`).
-    Updates the histories in place and may break bonds (see :mod:`sim.kernels.bond`).
+    A bond whose pair is in the neighbour list (``pair_bond[p]``, -1 for none) is done with
+    its pair, from the same centre distance; the others (``lone_bonds``, stretched beyond
+    the list's reach) on their own. ``pair_k (P, 2)`` holds each pair's constants R* and m*
+    (:func:`pair_constants`). Updates the histories in place and may break bonds (see
+    :mod:`sim.kernels.bond`).
     """
     n_p = pair_i.shape[0]
-    n_b = bond_ij.shape[0]
+    n_l = lone_bonds.shape[0]
     # reciprocals for the bonds' division-free strength check (bond_clearly_holds)
     inv_area = 1.0 / prm[P.BOND_AREA]
     r_over_i = prm[P.BOND_RADIUS] / prm[P.BOND_INERTIA]
-    for k in numba.prange(n_p + n_b):
+    for k in numba.prange(n_p + n_l):
         if k < n_p:
-            _pair_force(k, pos, vel, omega, radius, pair_i, pair_j, pair_k, pair_hist, pair_slot,
+            i = pair_i[k]
+            j = pair_j[k]
+            b = pair_bond[k]
+            dx, dy, d = _separation(i, j, pos)
+            _pair_force(k, i, j, dx, dy, d, vel, omega, radius, pair_k, pair_hist, pair_slot,
                         slots, prm)
         else:
-            _bond_force(k - n_p, t, pos, vel, omega, radius, mass, inertia, bond_ij, bond_status,
+            b = lone_bonds[k - n_p]
+            i = bond_ij[b, 0]
+            j = bond_ij[b, 1]
+            dx, dy, d = _separation(i, j, pos)
+        if b >= 0 and bond_status[b] == INTACT:
+            _bond_force(b, i, j, dx, dy, d, t, pos, vel, omega, radius, mass, inertia, bond_status,
                         bond_state, bond_rep, bond_slot, bond_break, slots, inv_area, r_over_i, prm)
 
 
@@ -346,9 +356,9 @@ def check_state(pos, vel, omega, prm):
 
 @jit
 def run_steps(n_steps, step0, t_origin, check_every, pos, vel, omega, radius, mass, inertia, fixed,
-              pair_i, pair_j, pair_k, pair_hist, pair_slot, bond_ij, bond_status, bond_state,
-              bond_rep, bond_slot, bond_break, slot_ptr, slots, wall_xi, force, torque, plate_f,
-              ref_pos, prm, out):
+              pair_i, pair_j, pair_k, pair_hist, pair_slot, pair_bond, lone_bonds, bond_ij,
+              bond_status, bond_state, bond_rep, bond_slot, bond_break, slot_ptr, slots, wall_xi,
+              force, torque, plate_f, ref_pos, prm, out):
     """Take up to ``n_steps`` steps from global step ``step0`` (time ``t_origin + step dt``).
 
     Stops early after a step that needs a neighbour-list rebuild (status REBUILD) or when the
@@ -362,8 +372,8 @@ def run_steps(n_steps, step0, t_origin, check_every, pos, vel, omega, radius, ma
     while s < n_steps:
         t = t_origin + (step0 + s) * dt
         pair_bond_pass(t, pos, vel, omega, radius, mass, inertia, pair_i, pair_j, pair_k, pair_hist,
-                       pair_slot, bond_ij, bond_status, bond_state, bond_rep, bond_slot, bond_break,
-                       slots, prm)
+                       pair_slot, pair_bond, lone_bonds, bond_ij, bond_status, bond_state, bond_rep,
+                       bond_slot, bond_break, slots, prm)
         moved = particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, slot_ptr, slots,
                               wall_xi, force, torque, plate_f, ref_pos, prm)
         s += 1
