@@ -61,6 +61,8 @@ def plate_bottom(prm, t):
 def _put_slots(slots, si, sj, fx, fy, tq_i, tq_j, fn):
     """One pair's or bond's share of the gather: ``(fx, fy)`` is the force on j (i gets its
     negative), torques on i and j, and the compressive contact normal force (0 for a bond)."""
+    si = np.uint64(si)
+    sj = np.uint64(sj)
     slots[si, 0] = -fx
     slots[si, 1] = -fy
     slots[si, 2] = tq_i
@@ -198,22 +200,25 @@ def pair_bond_pass(t, pos, vel, omega, radius, mass, inertia, pair_i, pair_j, pa
     # reciprocals for the bonds' division-free strength check (bond_clearly_holds)
     inv_area = 1.0 / prm[P.BOND_AREA]
     r_over_i = prm[P.BOND_RADIUS] / prm[P.BOND_INERTIA]
+    # grain, bond and slot numbers as unsigned integers: indexing with them needs no check
+    # for Python's negative indices, a dozen instructions an access on this hot path
     for k in numba.prange(n_p + n_l):
         if k < n_p:
-            i = pair_i[k]
-            j = pair_j[k]
+            i = np.uint64(pair_i[k])
+            j = np.uint64(pair_j[k])
             b = pair_bond[k]
             dx, dy, d = _separation(i, j, pos)
             _pair_force(k, i, j, dx, dy, d, vel, omega, radius, pair_k, pair_hist, pair_slot,
                         slots, prm)
         else:
             b = lone_bonds[k - n_p]
-            i = bond_ij[b, 0]
-            j = bond_ij[b, 1]
+            i = np.uint64(bond_ij[b, 0])
+            j = np.uint64(bond_ij[b, 1])
             dx, dy, d = _separation(i, j, pos)
         if b >= 0 and bond_status[b] == INTACT:
-            _bond_force(b, i, j, dx, dy, d, t, pos, vel, omega, radius, mass, inertia, bond_status,
-                        bond_state, bond_rep, bond_slot, bond_break, slots, inv_area, r_over_i, prm)
+            _bond_force(np.uint64(b), i, j, dx, dy, d, t, pos, vel, omega, radius, mass, inertia,
+                        bond_status, bond_state, bond_rep, bond_slot, bond_break, slots, inv_area,
+                        r_over_i, prm)
 
 
 @jit
@@ -238,7 +243,7 @@ def _gather_one(k, t, pos, vel, omega, radius, mass, slot_ptr, slots, wall_xi, f
     tq = 0.0
     fn_sum = 0.0
     # k's pairs in partner order, then its bonds in partner order (sim.kernels.neighbours.slot_index)
-    for e in range(slot_ptr[k], slot_ptr[k + 1]):
+    for e in range(np.uint64(slot_ptr[k]), np.uint64(slot_ptr[k + 1])):  # unsigned: see pass 1
         fx += slots[e, 0]
         fy += slots[e, 1]
         tq += slots[e, 2]
