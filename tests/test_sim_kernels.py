@@ -11,7 +11,7 @@ from sim.engine import Engine, PlateMotion
 from sim.kernels import neighbours as nb
 from sim.kernels import params as P
 from sim.kernels import step as ks
-from sim.kernels.bond import bond_failure
+from sim.kernels.bond import CLEAR_MARGIN, INTACT, bond_clearly_holds, bond_damage, bond_failure
 from sim.scenario import load_scenario
 
 R = 0.0015
@@ -156,6 +156,8 @@ def test_step_forces_match_naive_numpy(scenario, seed, bonded):
                               width=0.006, speed=0.01, load_duration=1.0))
     if bonded:
         assert eng.form_bonds(1.5e-3) > 10  # generous gap: many bonds in a loose cluster
+        # both kinds: bonds done with their pair and bonds beyond the neighbour list's reach
+        assert eng._lone_bonds.size > 0 and np.any(eng._pair_bond >= 0)
     t = 0.3e-3  # plate moving
     e, out = kernel_step(eng, t)
     prm = dict(enumerate(eng.parameters))
@@ -176,6 +178,109 @@ def test_step_forces_match_naive_numpy(scenario, seed, bonded):
     assert np.allclose(e["_vel"], v1, rtol=1e-12, atol=1e-15)
     assert np.allclose(e["_omega"], w1, rtol=1e-10, atol=1e-12)
     assert np.allclose(e["_pos"], pos + dt * v1, rtol=0, atol=1e-18)
+
+
+def test_broken_bonds_add_nothing_to_the_step(scenario):
+    # a broken bond's gather slots hold -0.0: the step equals the naive forces of the intact
+    # bonds alone (one of them paired with a contact, one lone)
+    pos, radius, vel, omega = random_state(scenario, seed=1)
+    eng = Engine(scenario, pos, radius, velocities=vel, omega=omega)
+    eng.form_bonds(1.5e-3)
+    broken = np.array([eng._pair_bond[eng._pair_bond >= 0][0], eng._lone_bonds[0]])
+    status = eng._bond_status.copy()
+    status[broken] = 1
+    eng._set_bonds(eng._bond_ij, status, eng._bond_state, eng._bond_rep, eng._bond_break)
+    assert broken[0] not in eng._pair_bond and broken[1] not in eng._lone_bonds
+    t = 0.3e-3
+    e, _ = kernel_step(eng, t)
+    prm = dict(enumerate(eng.parameters))
+    prm["mass"] = eng._mass
+    f, tq, _, _ = naive_forces(pos, vel, omega, radius, prm, t, bonds=eng._bond_ij[status == 0], plate=False)
+    assert np.allclose(e["_force"], f, rtol=1e-10, atol=1e-12 * np.abs(f).max())
+    assert np.allclose(e["_torque"], tq, rtol=1e-10, atol=1e-12 * np.abs(tq).max())
+
+
+def test_slot_index_gives_each_grain_its_pairs_then_its_bonds_in_partner_order():
+    pi = np.array([0, 0, 1, 2], np.int32)
+    pj = np.array([1, 3, 2, 3], np.int32)
+    bi = np.array([0, 1], np.int32)
+    bj = np.array([2, 3], np.int32)
+    gptr, gcodes = nb.gather_index(4, pi, pj)
+    bptr, bcodes = nb.gather_index(4, bi, bj)
+    slot_ptr, pair_slot, bond_slot = nb.slot_index(gptr, gcodes, bptr, bcodes, 4, 2)
+    owner = np.repeat(np.arange(4), np.diff(slot_ptr))
+    # what each slot holds, read back: ("p" or "b", index, partner)
+    held = {}
+    for p in range(4):
+        held[pair_slot[p, 0]] = ("p", p, int(pj[p]))
+        held[pair_slot[p, 1]] = ("p", p, int(pi[p]))
+        assert owner[pair_slot[p, 0]] == pi[p] and owner[pair_slot[p, 1]] == pj[p]
+    for b in range(2):
+        held[bond_slot[b, 0]] = ("b", b, int(bj[b]))
+        held[bond_slot[b, 1]] = ("b", b, int(bi[b]))
+        assert owner[bond_slot[b, 0]] == bi[b] and owner[bond_slot[b, 1]] == bj[b]
+    assert sorted(held) == list(range(int(slot_ptr[-1])))  # every slot used once
+    rows = [[held[q] for q in range(slot_ptr[k], slot_ptr[k + 1])] for k in range(4)]
+    assert rows == [[("p", 0, 1), ("p", 1, 3), ("b", 0, 2)],
+                    [("p", 0, 0), ("p", 2, 2), ("b", 1, 3)],
+                    [("p", 2, 1), ("p", 3, 3), ("b", 0, 0)],
+                    [("p", 1, 0), ("p", 3, 2), ("b", 1, 1)]]
+
+
+def test_pair_bonds_matches_each_intact_bond_to_its_pair_or_calls_it_lone(scenario):
+    pos, radius, _, _ = random_state(scenario, n=200, seed=5, spread=0.4, size=0.1)
+    ptr, pi, pj = nb.build_pairs(pos, radius, 3e-4)
+    _, bi, bj = nb.build_pairs(pos, radius, 1e-3)  # a wider reach: some bonds are not pairs
+    bond_ij = np.stack([bi, bj], axis=1)
+    status = (np.arange(len(bi)) % 7 == 3).astype(np.int8)  # a few broken
+    pair_bond, lone = nb.pair_bonds(ptr, pj, bond_ij, status)
+    where = {(int(a), int(b)): p for p, (a, b) in enumerate(zip(pi, pj))}
+    expect_pair = np.full(len(pi), -1)
+    expect_lone = []
+    for b, (i, j) in enumerate(bond_ij.tolist()):
+        if status[b]:
+            continue
+        if (i, j) in where:
+            expect_pair[where[(i, j)]] = b
+        else:
+            expect_lone.append(b)
+    assert pair_bond.tolist() == expect_pair.tolist()
+    assert lone.tolist() == expect_lone
+    assert len(expect_lone) > 0 and np.any(expect_pair >= 0)
+
+
+def test_bond_clearly_holds_only_when_the_exact_check_says_intact():
+    # around the strength (ratios 1 +- 1e-6 .. 1e-15), far below, in compression with bending
+    # (cancellation) and NaN: whenever the division-free check says "holds", the exact
+    # criteria say intact with the damage unchanged
+    rng = np.random.default_rng(3)
+    area, inertia, radius, sigma_c, tau_c = 1.3e-7, 2.1e-15, 2.0e-4, 2.7e5, 1.9e5
+    inv_area, r_over_i = 1.0 / area, radius / inertia
+    near = 1.0 + rng.choice([-1, 1], 4000) * 10.0 ** rng.uniform(-15, -6, 4000)
+    cases = []
+    for k, r in enumerate(near):
+        which = k % 4
+        if which == 0:  # tension at the strength
+            cases.append((-r * sigma_c * area, 0.0, 0.0))
+        elif which == 1:  # shear at the strength
+            cases.append((0.0, r * tau_c * area * rng.choice([-1, 1]), 0.0))
+        elif which == 2:  # strong compression against bending: sigma is a difference
+            fn = 1e6 * sigma_c * area
+            mb = (r * sigma_c + fn / area) * inertia / radius
+            cases.append((fn, 0.0, mb))
+        else:  # far below
+            cases.append((-0.3 * r * sigma_c * area, 0.2 * tau_c * area, 0.1 * sigma_c * inertia / radius))
+    cases.append((float("nan"), 0.0, 0.0))
+    held = 0
+    for fn, ft, mb in cases:
+        if bond_clearly_holds(fn, ft, mb, inv_area, r_over_i, sigma_c, tau_c):
+            held += 1
+            assert bond_failure(fn, ft, mb, area, inertia, radius, sigma_c, tau_c) == INTACT
+            for softening in (0.0, 2.0):
+                assert bond_damage(fn, ft, mb, area, inertia, radius, sigma_c, tau_c, softening, 0.25) \
+                    == (INTACT, 0.25 if softening else 0.0)
+    assert 1000 < held < len(cases)  # it does say "holds" for most sound bonds, not for all
+    assert CLEAR_MARGIN < 1e-6
 
 
 def test_neighbour_list_matches_brute_force(scenario):

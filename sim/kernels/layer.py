@@ -1,7 +1,7 @@
 """Which numba threading layer runs the parallel kernels, and how many threads it gets.
 
 numba's own order is TBB, then OpenMP, then its "workqueue". For this engine -- a step of a
-paper-size pile is two parallel regions of 0.1-0.2 ms of work each -- the order here is
+paper-size pile is two parallel regions of 0.04-0.13 ms of work each -- the order here is
 OpenMP, then workqueue, then TBB, set before the first parallel call (importing
 :mod:`sim.kernels` does it); ``benchmarks/bench_sim.py --layers`` measures the three.
 

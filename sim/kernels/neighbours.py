@@ -9,6 +9,9 @@ arrays parallel to the list and is carried to the next list by :func:`carry_pair
 The gather index lets each particle sum the forces of its pairs without write races: for
 particle k, ``codes[gptr[k]:gptr[k+1]]`` are ``2 p`` (k is ``i`` of pair p) or ``2 p + 1``
 (k is ``j``), in increasing order of the partner's id -- a fixed summation order.
+:func:`slot_index` turns the gather indexes of the pairs and of the bonds into one run of
+slots per particle, which the step's first pass fills and its second sums front to back
+(contiguous reads, the same order); :func:`pair_bonds` says which bond goes with which pair.
 """
 
 from __future__ import annotations

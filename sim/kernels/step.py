@@ -3,7 +3,7 @@
 Integration is the central-difference (leapfrog) scheme of PFC: at step n the forces are
 evaluated from the positions ``x_n`` and the velocities ``v_{n-1/2}`` (pass 1: every contact
 pair and every bond, in parallel, each writing only its own slots; pass 2: every particle, in
-parallel, gathering its pairs' and bonds' forces in a fixed order, adding walls, plate and
+parallel, summing its pairs' and bonds' forces in a fixed order, adding walls, plate and
 gravity), then ``v_{n+1/2} = v_{n-1/2} + dt F / m`` and ``x_{n+1} = x_n + dt v_{n+1/2}``.
 No pass writes anything another thread reads, so results do not depend on the thread count.
 
@@ -16,12 +16,18 @@ layer is the case of zero velocity). They still exert contact forces.
 
 Per-pair arrays (parallel to the neighbour list): ``pair_hist (P, 4)`` = tangential history xi
 (m), compressive contact normal force ``max(F_n, 0)`` (N), contact tangential force (N), touching flag (1.0 when the
-overlap was >= 0); ``pair_out (P, 4)`` = force on j (x, y, N), torque on i, torque on j (N m).
+overlap was >= 0); ``pair_k (P, 2)`` = R* (m) and m* (kg); ``pair_bond (P,)`` int32 = the
+bond joining the pair's grains or -1 (a bond is computed with its pair, from one centre
+distance; ``lone_bonds`` are the intact bonds stretched beyond the list).
 Per-bond arrays: ``bond_ij (B, 2)`` int32, ``bond_status (B,)`` int8 (0 intact, 1 broken in
 tension, 2 in shear), ``bond_state (B, 4)`` = elastic normal force (N, + compression),
 tangential force (N), bending moment (N m) and damage (0-1, :func:`~sim.kernels.bond.bond_damage`); ``bond_rep (B, 2)`` = normal and tangential force
-transmitted (elastic + damping), ``bond_out (B, 4)`` like ``pair_out``, ``bond_break (B, 3)`` =
-time (s), x, y (m) of the break. Per-particle outputs: ``force (N, 2)``, ``torque (N,)``,
+transmitted (elastic + damping), ``bond_break (B, 3)`` = time (s), x, y (m) of the break.
+Gather slots (:func:`~sim.kernels.neighbours.slot_index`): ``slots (S, 4)`` = force on the
+grain (x, y, N), torque on it (N m), compressive contact normal force (N; 0 for a bond); grain
+k's are ``slot_ptr[k]:slot_ptr[k+1]``, its pairs then its bonds in partner order, and
+``pair_slot (P, 2)``, ``bond_slot (B, 2)`` say where pass 1 writes the i and j shares.
+Per-particle outputs: ``force (N, 2)``, ``torque (N,)``,
 ``plate_f (N, 2)`` the force of the plate on the grain. Wall history ``wall_xi (N, 4)``:
 left, right, floor, plate.
 """
@@ -75,15 +81,17 @@ def _put_slots(slots, si, sj, fx, fy, tq_i, tq_j, fn):
 
 @jit_inline
 def _separation(i, j, pos):
-    """``(dx, dy, d)``: the vector from grain i to grain j and its length, m."""
+    """``(d, nx, ny)``: the distance from grain i to grain j (m) and the unit vector along it
+    (NaN when the centres coincide)."""
     dx = pos[j, 0] - pos[i, 0]
     dy = pos[j, 1] - pos[i, 1]
-    return dx, dy, math.sqrt(dx * dx + dy * dy)
+    d = math.sqrt(dx * dx + dy * dy)
+    return d, dx / d, dy / d
 
 
 @jit_inline
-def _pair_force(p, i, j, dx, dy, d, vel, omega, radius, pair_k, pair_hist, pair_slot, slots, prm):
-    """The contact of pair p = (i, j), centres ``(dx, dy)`` apart at distance d."""
+def _pair_force(p, i, j, d, nx, ny, vel, omega, radius, pair_k, pair_hist, pair_slot, slots, prm):
+    """The contact of pair p = (i, j), centres d apart along the unit vector ``(nx, ny)``."""
     delta = radius[i] + radius[j] - d
     if delta < 0.0 or d == 0.0:
         pair_hist[p, 0] = 0.0
@@ -92,8 +100,6 @@ def _pair_force(p, i, j, dx, dy, d, vel, omega, radius, pair_k, pair_hist, pair_
         pair_hist[p, 3] = 0.0
         _put_slots(slots, pair_slot[p, 0], pair_slot[p, 1], 0.0, 0.0, 0.0, 0.0, 0.0)
         return
-    nx = dx / d
-    ny = dy / d
     tx = -ny
     ty = nx
     # contact point in the middle of the overlap: the arms add up to d, so a rigidly
@@ -117,11 +123,9 @@ def _pair_force(p, i, j, dx, dy, d, vel, omega, radius, pair_k, pair_hist, pair_
 
 
 @jit_inline
-def _bond_force(b, i, j, dx, dy, d, t, pos, vel, omega, radius, mass, inertia, bond_status,
+def _bond_force(b, i, j, d, nx, ny, t, pos, vel, omega, radius, mass, inertia, bond_status,
                 bond_state, bond_rep, bond_slot, bond_break, slots, inv_area, r_over_i, prm):
-    """The intact bond b between grains i and j, centres ``(dx, dy)`` apart at distance d."""
-    nx = dx / d
-    ny = dy / d
+    """The intact bond b between grains i and j, centres d apart along ``(nx, ny)``."""
     tx = -ny
     ty = nx
     gap = d - radius[i] - radius[j]
@@ -140,7 +144,8 @@ def _bond_force(b, i, j, dx, dy, d, t, pos, vel, omega, radius, mass, inertia, b
     fn, ft, mb = bond_update(bond_state[b, 0], bond_state[b, 1], bond_state[b, 2], vn, vt, dw,
                              kn_a, kt_a, kn_i, prm[P.DT])
     if bond_clearly_holds(fn, ft, mb, inv_area, r_over_i, prm[P.BOND_SIGMA], prm[P.BOND_TAU]):
-        mode, damage = INTACT, bond_state[b, 3]
+        # what bond_damage answers below the strength: brittle bonds carry no damage
+        mode, damage = INTACT, (bond_state[b, 3] if prm[P.BOND_SOFTENING] > 0.0 else 0.0)
     else:
         mode, damage = bond_damage(fn, ft, mb, area, prm[P.BOND_INERTIA], prm[P.BOND_RADIUS],
                                    prm[P.BOND_SIGMA], prm[P.BOND_TAU], prm[P.BOND_SOFTENING],
@@ -207,16 +212,16 @@ def pair_bond_pass(t, pos, vel, omega, radius, mass, inertia, pair_i, pair_j, pa
             i = np.uint64(pair_i[k])
             j = np.uint64(pair_j[k])
             b = pair_bond[k]
-            dx, dy, d = _separation(i, j, pos)
-            _pair_force(k, i, j, dx, dy, d, vel, omega, radius, pair_k, pair_hist, pair_slot,
+            d, nx, ny = _separation(i, j, pos)
+            _pair_force(k, i, j, d, nx, ny, vel, omega, radius, pair_k, pair_hist, pair_slot,
                         slots, prm)
         else:
             b = lone_bonds[k - n_p]
             i = np.uint64(bond_ij[b, 0])
             j = np.uint64(bond_ij[b, 1])
-            dx, dy, d = _separation(i, j, pos)
+            d, nx, ny = _separation(i, j, pos)
         if b >= 0 and bond_status[b] == INTACT:
-            _bond_force(np.uint64(b), i, j, dx, dy, d, t, pos, vel, omega, radius, mass, inertia,
+            _bond_force(np.uint64(b), i, j, d, nx, ny, t, pos, vel, omega, radius, mass, inertia,
                         bond_status, bond_state, bond_rep, bond_slot, bond_break, slots, inv_area,
                         r_over_i, prm)
 
