@@ -334,7 +334,8 @@ class Engine:
         """The gather slots of the current pairs and bonds (:func:`sim.kernels.neighbours.slot_index`)
         and which bond goes with which pair (:func:`sim.kernels.neighbours.pair_bonds`).
 
-        Slots start at -0.0, which adds nothing to a sum: a broken bond's are never written.
+        Pass 1 writes every pair's and intact bond's slots before pass 2 reads them; a broken
+        bond's are never written, and hold -0.0, which adds nothing to a sum.
         """
         if self._gptr is None:  # the constructor installs the bonds before the first list
             return
@@ -342,7 +343,8 @@ class Engine:
                                                           self._bond_status)
         self._slot_ptr, self._pair_slot, self._bond_slot = nb.slot_index(
             self._gptr, self._gcodes, self._bptr, self._bcodes, self._pair_i.shape[0], self._bond_ij.shape[0])
-        self._slots = np.full((int(self._slot_ptr[-1]), 4), -0.0)
+        self._slots = np.empty((int(self._slot_ptr[-1]), 4))
+        self._slots[self._bond_slot[self._bond_status != INTACT].ravel()] = -0.0
 
     def _refresh_reports(self) -> None:
         """Evaluate the contact and bond forces of the current state without touching it (so
