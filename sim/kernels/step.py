@@ -240,9 +240,11 @@ def pair_constants(pair_i, pair_j, radius, mass):
 
 
 @jit_inline
-def _gather_one(k, t, pos, vel, omega, radius, mass, slot_ptr, slots, wall_xi, force, torque,
-                plate_f, prm):
-    """Total force and torque on grain k; returns the rolling-resistance torque, N m."""
+def _gather_one(k, pos, vel, omega, radius, mass, slot_ptr, slots, wall_xi, force, torque,
+                plate_f, plate_y, plate_vy, prm):
+    """Total force and torque on grain k (stored, and returned with the rolling-resistance
+    torque: ``(fx, fy, torque, roll)``, N and N m); the plate's bottom is at ``plate_y`` (m),
+    moving at ``plate_vy`` (m/s)."""
     fx = 0.0
     fy = 0.0
     tq = 0.0
@@ -290,11 +292,10 @@ def _gather_one(k, t, pos, vel, omega, radius, mass, slot_ptr, slots, wall_xi, f
     pfx = 0.0
     pfy = 0.0
     if prm[P.PLATE_ON] != 0.0:
-        yb, vyb = plate_bottom(prm, t)
         xa = prm[P.PLATE_X] - prm[P.PLATE_HALF_WIDTH]
         xb = prm[P.PLATE_X] + prm[P.PLATE_HALF_WIDTH]
         qx = min(max(x, xa), xb)  # nearest point of the plate segment
-        pfx, pfy, ctq, cfn, xi3 = wall_contact(x, y, vx, vy, w, r, m, qx, yb, 0.0, vyb,
+        pfx, pfy, ctq, cfn, xi3 = wall_contact(x, y, vx, vy, w, r, m, qx, plate_y, 0.0, plate_vy,
                                                          wall_xi[k, 3], es, gs, damp, muw, dt)
         wall_xi[k, 3] = xi3
         fx += pfx
@@ -308,7 +309,7 @@ def _gather_one(k, t, pos, vel, omega, radius, mass, slot_ptr, slots, wall_xi, f
     force[k, 0] = fx
     force[k, 1] = fy
     torque[k] = tq
-    return prm[P.MU_ROLL] * r * fn_sum
+    return fx, fy, tq, prm[P.MU_ROLL] * r * fn_sum
 
 
 @jit_parallel
@@ -322,13 +323,14 @@ def particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, slot_ptr, sl
     dt = prm[P.DT]
     lim2 = prm[P.REBUILD_DISP2]
     moved = 0
+    plate_y, plate_vy = plate_bottom(prm, t)
     for k in numba.prange(n):
-        roll = _gather_one(k, t, pos, vel, omega, radius, mass, slot_ptr, slots, wall_xi, force,
-                           torque, plate_f, prm)
+        fx, fy, tq, roll = _gather_one(k, pos, vel, omega, radius, mass, slot_ptr, slots, wall_xi,
+                                       force, torque, plate_f, plate_y, plate_vy, prm)
         if not fixed[k]:
-            vel[k, 0] += dt * force[k, 0] / mass[k]
-            vel[k, 1] += dt * force[k, 1] / mass[k]
-            w = omega[k] + dt * torque[k] / inertia[k]
+            vel[k, 0] += dt * fx / mass[k]
+            vel[k, 1] += dt * fy / mass[k]
+            w = omega[k] + dt * tq / inertia[k]
             brake = dt * roll / inertia[k]
             if w > brake:
                 w -= brake
