@@ -277,25 +277,29 @@ class Engine:
             raise ValueError(f"n_steps must be >= 0, got {n_steps}")
         out = np.zeros(3, np.int64)
         threads = self._chooser.threads() if self._chooser is not None else self._threads
-        threads_before = numba.get_num_threads()
-        numba.set_num_threads(threads)
+        # one thread never starts or asks the threading layer (its serial kernels do not use it)
+        threads_before = numba.get_num_threads() if threads > 1 else 1
+        if threads > 1:
+            numba.set_num_threads(threads)
         try:
             start = time.perf_counter()
-            self._advance(n_steps, out)
+            self._advance(n_steps, out, serial=threads == 1)
             if self._chooser is not None:  # wall time: the speed the user gets
                 self._chooser.record(threads, n_steps, time.perf_counter() - start)
         finally:
-            numba.set_num_threads(threads_before)
+            if threads > 1:
+                numba.set_num_threads(threads_before)
 
-    def _advance(self, left: int, out: np.ndarray) -> None:
+    def _advance(self, left: int, out: np.ndarray, serial: bool) -> None:
+        # one thread: the serially compiled step, which leaves the threading layer's pool alone
+        run_steps = ks.run_steps_serial if serial else ks.run_steps
         while left > 0:
-            ks.run_steps(left, self._k, self._t_origin, CHECK_EVERY, self._pos, self._vel, self._omega,
-                         self._radius, self._mass, self._inertia, self._fixed, self._pair_i, self._pair_j,
-                         self._pair_k, self._pair_hist, self._pair_slot, self._pair_bond, self._lone_bonds,
-                         self._bond_ij, self._bond_status,
-                         self._bond_state, self._bond_rep, self._bond_slot, self._bond_break,
-                         self._slot_ptr, self._slots, self._wall_xi, self._force,
-                         self._torque, self._plate_f, self._ref_pos, self._prm, out)
+            run_steps(left, self._k, self._t_origin, CHECK_EVERY, self._pos, self._vel, self._omega,
+                      self._radius, self._mass, self._inertia, self._fixed, self._pair_i, self._pair_j,
+                      self._pair_k, self._pair_hist, self._pair_slot, self._pair_bond, self._lone_bonds,
+                      self._bond_ij, self._bond_status, self._bond_state, self._bond_rep,
+                      self._bond_slot, self._bond_break, self._slot_ptr, self._slots, self._wall_xi,
+                      self._force, self._torque, self._plate_f, self._ref_pos, self._prm, out)
             done, status, culprit = int(out[0]), int(out[1]), int(out[2])
             self._k += done
             self.steps += done
@@ -351,10 +355,11 @@ class Engine:
         :meth:`contacts` is meaningful before the first step)."""
         hist = self._pair_hist.copy()
         status = self._bond_status.copy()
-        ks.pair_bond_pass(self.t, self._pos, self._vel, self._omega, self._radius, self._mass,
-                          self._inertia, self._pair_i, self._pair_j, self._pair_k, hist, self._pair_slot,
-                          self._pair_bond, self._lone_bonds, self._bond_ij, status, self._bond_state.copy(), self._bond_rep,
-                          self._bond_slot, self._bond_break.copy(), self._slots.copy(), self._prm)
+        ks.pair_bond_pass_serial(self.t, self._pos, self._vel, self._omega, self._radius, self._mass,
+                                 self._inertia, self._pair_i, self._pair_j, self._pair_k, hist,
+                                 self._pair_slot, self._pair_bond, self._lone_bonds, self._bond_ij, status,
+                                 self._bond_state.copy(), self._bond_rep, self._bond_slot,
+                                 self._bond_break.copy(), self._slots.copy(), self._prm)
         # keep the reported forces, not the history increments of this trial evaluation
         self._pair_hist[:, 1:] = hist[:, 1:]
 

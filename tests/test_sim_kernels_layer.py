@@ -19,13 +19,15 @@ from sim.kernels import layer
 _PROBE = """
 import json, os, numba, numpy as np
 from sim.engine import Engine, PARALLEL_MIN_PARTICLES
+from sim.kernels.layer import active_layer
 from sim.scenario import load_scenario
 s = load_scenario("quick")
 n = PARALLEL_MIN_PARTICLES
 x = np.linspace(s.box.x_min + 0.004, s.box.x_max - 0.004, n)
 e = Engine(s, np.stack([x, np.full(n, s.box.y_floor + 0.01)], axis=1), np.full(n, 1e-4))
 e.advance(2)
-print(json.dumps({"layer": numba.threading_layer(), "threads": e.threads, "auto": e._chooser is not None,
+# active_layer: a 1-thread engine runs serial kernels and never starts the layer itself
+print(json.dumps({"layer": active_layer(), "threads": e.threads, "auto": e._chooser is not None,
                   "wait": os.environ.get("OMP_WAIT_POLICY"), "num_threads": numba.config.NUMBA_NUM_THREADS}))
 """
 
@@ -97,3 +99,15 @@ def test_thread_chooser_keeps_the_faster_and_probes_the_other():
 def test_the_users_wait_policy_and_layer_order_are_kept():
     got = probe(OMP_WAIT_POLICY="ACTIVE", NUMBA_THREADING_LAYER_PRIORITY="workqueue omp tbb")
     assert (got["layer"], got["wait"]) == ("workqueue", "ACTIVE")
+
+
+def test_one_thread_runs_serial_kernels_without_the_threading_layer():
+    # whichever layer is installed, a 1-thread engine (chosen, set or the only one) steps with
+    # the serially compiled kernels and never starts the layer's pool
+    code = _PROBE.split("e.advance(2)")[0] + (
+        "e.threads = 1\ne.advance(5)\nfrom numba.np.ufunc import parallel\n"
+        "print(json.dumps({'started': bool(parallel._is_initialized), 'steps': e.steps}))\n")
+    clean = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_THREADING_LAYER", "OMP_", "GOMP_"))}
+    out = subprocess.run([sys.executable, "-c", code], env={**clean, "NUMBA_NUM_THREADS": "2"},
+                         capture_output=True, text=True, check=True)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {"started": False, "steps": 5}

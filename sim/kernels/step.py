@@ -40,7 +40,7 @@ import numba
 import numpy as np
 
 from . import params as P
-from ._jit import jit, jit_inline, jit_parallel
+from ._jit import jit, jit_inline, jit_parallel, jit_serial, serial_copy
 from .bond import INTACT, bond_clearly_holds, bond_damage, bond_damping, bond_update
 from .contact import hertz_mindlin, wall_contact
 
@@ -400,3 +400,11 @@ def run_steps(n_steps, step0, t_origin, check_every, pos, vel, omega, radius, ma
     out[1] = status
     out[2] = culprit
 
+
+
+# The same passes and step loop compiled serially: one thread without the threading layer's
+# pool (whichever layer is installed, a 1-thread step pays no region start or wake-up).
+pair_bond_pass_serial = jit_serial(serial_copy(pair_bond_pass, "pair_bond_pass_serial"))
+particle_pass_serial = jit_serial(serial_copy(particle_pass, "particle_pass_serial"))
+run_steps_serial = jit_serial(serial_copy(run_steps, "run_steps_serial", pair_bond_pass=pair_bond_pass_serial,
+                                          particle_pass=particle_pass_serial))
