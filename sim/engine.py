@@ -276,19 +276,27 @@ class Engine:
         if n_steps < 0:
             raise ValueError(f"n_steps must be >= 0, got {n_steps}")
         out = np.zeros(3, np.int64)
-        threads = self._chooser.threads() if self._chooser is not None else self._threads
-        # one thread never starts or asks the threading layer (its serial kernels do not use it)
-        threads_before = numba.get_num_threads() if threads > 1 else 1
-        if threads > 1:
-            numba.set_num_threads(threads)
-        try:
+        if self._chooser is None:
+            self._advance_on(self._threads, n_steps, out)
+            return
+        while n_steps > 0:  # the chooser's runs: short timed probes, the rest on the cheaper option
+            threads, steps, timed = self._chooser.plan(n_steps)
             start = time.perf_counter()
-            self._advance(n_steps, out, serial=threads == 1)
-            if self._chooser is not None:  # wall time: the speed the user gets
-                self._chooser.record(threads, n_steps, time.perf_counter() - start)
+            self._advance_on(threads, steps, out)
+            if timed:  # wall time: the speed the user gets
+                self._chooser.record(threads, steps, time.perf_counter() - start)
+            n_steps -= steps
+
+    def _advance_on(self, threads: int, n_steps: int, out: np.ndarray) -> None:
+        if threads == 1:  # the serial kernels: the threading layer is not started or asked
+            self._advance(n_steps, out, serial=True)
+            return
+        threads_before = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            self._advance(n_steps, out, serial=False)
         finally:
-            if threads > 1:
-                numba.set_num_threads(threads_before)
+            numba.set_num_threads(threads_before)
 
     def _advance(self, left: int, out: np.ndarray, serial: bool) -> None:
         # one thread: the serially compiled step, which leaves the threading layer's pool alone

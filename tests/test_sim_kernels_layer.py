@@ -75,25 +75,54 @@ def test_one_numba_thread_means_no_choosing():
     assert (got["threads"], got["auto"]) == (1, False)
 
 
+def advances(chooser, cost: dict, count: int, steps: int = 500) -> list[tuple[int, int, bool]]:
+    """Drive ``chooser`` as the engine does through ``count`` advances with the given seconds
+    per step of each option; returns its runs."""
+    runs = []
+    for _ in range(count):
+        left = steps
+        while left:
+            k, n, timed = chooser.plan(left)
+            runs.append((k, n, timed))
+            if timed:
+                chooser.record(k, n, cost[k] * n)
+            left -= n
+    return runs
+
+
 def test_thread_chooser_keeps_the_faster_and_probes_the_other():
-    c = layer.ThreadChooser(2, probe_every=8)
-    timings = {2: 3.0, 1: 1.0}  # s per 1000 steps: one thread is faster here
-    used = []
-    for _ in range(40):
-        k = c.threads()
-        used.append(k)
-        c.record(k, 1000, timings[k])
-    assert used[:3] == [2, 2, 1]  # untimed first advance, then each option once
-    assert c.best == 1 and used[3:].count(2) == sum(1 for n in range(4, 41) if n % 8 == 0)
-    timings = {2: 0.5, 1: 1.0}  # the machine got quiet: the probes find two threads faster
-    for _ in range(40):
-        k = c.threads()
-        c.record(k, 1000, timings[k])
+    c = layer.ThreadChooser(2, probe_every=8, probe_steps=32, warm_steps=4)
+    runs = advances(c, {2: 3e-3, 1: 1e-3}, 100)  # one thread 3x cheaper here
+    assert runs[:4] == [(2, 4, False), (2, 32, True), (1, 4, False), (1, 32, True)]
+    assert c.best == 1
+    probes = [r for r in runs[4:] if r[0] == 2]
+    assert probes and all(n == 32 and timed for _, n, timed in probes)
+    # spaced at least 8 x 32 x 3 steps of the cheaper option apart, at most one advance more
+    gaps, run = [], 0
+    for k, n, _ in runs[4:]:
+        if k == 1:
+            run += n
+        else:
+            gaps.append(run)
+            run = 0
+    assert all(8 * 32 * 3 <= g < 8 * 32 * 3 + 500 for g in gaps[1:]), gaps
+    advances(c, {2: 0.5e-3, 1: 1e-3}, 100)  # the machine got quiet: a probe finds two threads faster
     assert c.best == 2
     c.record(1, 10, 100.0)  # too short to time
     assert c.best == 2
     with pytest.raises(ValueError):
         layer.ThreadChooser(1)
+
+
+def test_thread_chooser_probing_a_very_slow_option_costs_little():
+    # two threads 100x slower than one (a layer whose threads wait badly on a busy machine):
+    # warm-up and probes together stay a small share of the time, not whole advances
+    c = layer.ThreadChooser(2)
+    cost = {2: 100e-3, 1: 1e-3}
+    runs = advances(c, cost, 400, steps=1000)
+    seconds = {k: sum(cost[k] * n for kk, n, _ in runs if kk == k) for k in cost}
+    assert c.best == 1
+    assert seconds[2] < 0.05 * seconds[1] + 100e-3 * (4 + 32)  # ~1/32 of the time, plus the first look
 
 
 def test_the_users_wait_policy_and_layer_order_are_kept():

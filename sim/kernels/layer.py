@@ -63,32 +63,37 @@ def active_layer() -> str:
 
 
 class ThreadChooser:
-    """Picks the thread count of each engine advance by timing them: all threads or one.
+    """Picks the thread count of the engine's steps by timing them: all threads or one.
 
-    The first advance is not timed (it may compile or load cached kernels and starts the
-    threads); then each option is timed once, the cheaper one (smoothed seconds per step) is
-    used, and every ``probe_every``-th advance runs the other one again so a change of load or
-    pile is noticed. Advances of fewer than ``min_steps`` steps are not timed.
+    The engine asks :meth:`plan` how to spend the steps of an advance: each option is first
+    warmed up with ``warm_steps`` untimed steps (compiling or loading its kernels, starting the
+    threads), then timed once over ``probe_steps`` steps; after that the advances run on the
+    cheaper option (smoothed seconds per step, timed on every run), and now and then a short
+    run of ``probe_steps`` on the other one notices a change of load or pile. The probes are
+    spaced ``probe_every * probe_steps * R`` steps apart, R the other option's cost over the
+    cheaper one's, so probing costs at most about ``1/probe_every`` of the time however slow
+    the other option is (two threads of a layer that waits badly on a busy machine ran 10-100x
+    slower than one: whole advances on them would have cost more than the rest of a run).
 
     Examples
     --------
-    >>> c = ThreadChooser(2)
-    >>> [c.threads() for _ in range(1)], c.record(2, 1000, 9.0)   # first advance: not timed
-    ([2], None)
-    >>> c.threads(), c.record(2, 1000, 2.0), c.threads(), c.record(1, 1000, 1.0)
-    (2, None, 1, None)
-    >>> c.threads(), c.best
-    (1, 1)
+    >>> c = ThreadChooser(2, probe_every=4, probe_steps=50, warm_steps=5)
+    >>> c.plan(1000), c.plan(995)       # warm up, then time, all threads
+    ((2, 5, False), (2, 50, True))
+    >>> c.record(2, 50, 0.2); c.plan(945), c.plan(940)  # warm up, then time, one thread
+    ((1, 5, False), (1, 50, True))
+    >>> c.record(1, 50, 0.05); c.best, c.plan(890)      # one thread is 4x cheaper here
+    (1, (1, 890, True))
     """
 
-    def __init__(self, many: int, probe_every: int = 32, min_steps: int = 64):
+    def __init__(self, many: int, probe_every: int = 32, probe_steps: int = 32, warm_steps: int = 4):
         if many < 2:
             raise ValueError(f"ThreadChooser needs at least 2 threads to choose from, got {many}")
         self.options = (int(many), 1)
-        self.probe_every, self.min_steps = int(probe_every), int(min_steps)
+        self.probe_every, self.probe_steps, self.warm_steps = int(probe_every), int(probe_steps), int(warm_steps)
         self.cost: dict[int, float | None] = {o: None for o in self.options}  # s per step
-        self._calls = 0
-        self._timed_once = False
+        self._warm: set[int] = set()
+        self._since_probe = 0  # steps on the cheaper option since the last probe
 
     @property
     def best(self) -> int:
@@ -97,23 +102,28 @@ class ThreadChooser:
             return self.options[0]
         return min(self.options, key=lambda o: self.cost[o])
 
-    def threads(self) -> int:
-        """Thread count for the next advance."""
-        self._calls += 1
+    def plan(self, left: int) -> tuple[int, int, bool]:
+        """``(threads, steps, timed)``: the next run of an advance with ``left`` steps to go."""
         for option in self.options:
+            if option not in self._warm:
+                self._warm.add(option)
+                return option, min(left, self.warm_steps), False
             if self.cost[option] is None:
-                return option
+                return option, min(left, self.probe_steps), True
         best = self.best
-        if self._calls % self.probe_every == 0:
-            return self.options[1] if best == self.options[0] else self.options[0]
-        return best
+        other = self.options[1] if best == self.options[0] else self.options[0]
+        ratio = max(1.0, self.cost[other] / self.cost[best])
+        if self._since_probe >= self.probe_every * self.probe_steps * ratio:
+            self._since_probe = 0
+            return other, min(left, self.probe_steps), True
+        self._since_probe += left
+        return best, left, True
 
     def record(self, threads: int, steps: int, seconds: float) -> None:
-        """The advance just made: ``steps`` steps on ``threads`` threads in ``seconds`` (wall)."""
-        if not self._timed_once:  # the first advance pays for compiling and starting threads
-            self._timed_once = True
-            return
-        if steps < self.min_steps or threads not in self.cost:
+        """A timed run of :meth:`plan`: ``steps`` steps on ``threads`` threads in ``seconds`` (wall).
+
+        Runs shorter than ``probe_steps`` (the end of an advance) are too short to time."""
+        if steps < self.probe_steps or threads not in self.cost:
             return
         c = seconds / steps
         old = self.cost[threads]
