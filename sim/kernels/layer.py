@@ -20,8 +20,12 @@ How many threads is measured, not guessed (:class:`ThreadChooser`): on the measu
 machine every layer's 2-thread step was faster than one thread at one moment and slower at
 another, depending on what else ran (bench_sim, paper pile, bonds on, 2 threads / 1 thread:
 OpenMP 3.9/5.2e6 at load 4, TBB 9.1/7.7e6 at load 3, workqueue 2.6/2.3e6), so the engine times
-its own advances on all threads and on one and keeps the faster, re-checking the other now and
-then. Results do not depend on the thread count, so this changes only the speed.
+its own steps on all threads and on one and keeps the faster, re-checking the other now and
+then with short probes. One thread runs kernels compiled serially, which do not use the
+threading layer at all, so whichever layers are installed the engine is never slower than
+its serial step (a workqueue region cost 26-80 us on a busy machine, TBB's 2-thread step ran
+at 0.1-0.5e6 particle-steps/s against 8-13e6 on one thread). Results do not depend on the
+thread count, so this changes only the speed.
 """
 
 from __future__ import annotations
