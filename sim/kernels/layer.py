@@ -23,8 +23,8 @@ OpenMP 3.9/5.2e6 at load 4, TBB 9.1/7.7e6 at load 3, workqueue 2.6/2.3e6), so th
 its own steps on all threads and on one and keeps the faster, re-checking the other now and
 then with short probes. One thread runs kernels compiled serially, which do not use the
 threading layer at all, so whichever layers are installed the engine is never slower than
-its serial step (a workqueue region cost 26-80 us on a busy machine, TBB's 2-thread step ran
-at 0.1-0.5e6 particle-steps/s against 8-13e6 on one thread). Results do not depend on the
+its serial step (a workqueue region cost 16-80 us on a busy machine, TBB's 2-thread step ran
+at 0.1-1.8e6 particle-steps/s against 7.8-16e6 on one thread). Results do not depend on the
 thread count, so this changes only the speed.
 """
 
@@ -76,8 +76,8 @@ class ThreadChooser:
     run of ``probe_steps`` on the other one notices a change of load or pile. The probes are
     spaced ``probe_every * probe_steps * R`` steps apart, R the other option's cost over the
     cheaper one's, so probing costs at most about ``1/probe_every`` of the time however slow
-    the other option is (two threads of a layer that waits badly on a busy machine ran 10-100x
-    slower than one: whole advances on them would have cost more than the rest of a run).
+    the other option is (TBB's two threads ran 5-100x slower than one on a busy machine:
+    whole advances on them would have cost more than the rest of a run).
 
     Examples
     --------
