@@ -28,7 +28,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numba
 import numpy as np
 
 from bench_sim import PAPER_GRAINS, paper_size_scenario, pile, scaled_scenario
