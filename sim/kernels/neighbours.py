@@ -9,6 +9,9 @@ arrays parallel to the list and is carried to the next list by :func:`carry_pair
 The gather index lets each particle sum the forces of its pairs without write races: for
 particle k, ``codes[gptr[k]:gptr[k+1]]`` are ``2 p`` (k is ``i`` of pair p) or ``2 p + 1``
 (k is ``j``), in increasing order of the partner's id -- a fixed summation order.
+:func:`slot_index` turns the gather indexes of the pairs and of the bonds into one run of
+slots per particle, which the step's first pass fills and its second sums front to back
+(contiguous reads, the same order); :func:`pair_bonds` says which bond goes with which pair.
 """
 
 from __future__ import annotations
@@ -147,3 +150,66 @@ def max_displacement2(pos, ref):
         dy = pos[k, 1] - ref[k, 1]
         d2 = max(d2, dx * dx + dy * dy)
     return d2
+
+
+@jit
+def slot_index(gptr, gcodes, bptr, bcodes, n_pairs, n_bonds):
+    """Where pass 1 writes each pair's and bond's share of the forces for pass 2 to sum.
+
+    Particle k's slots are ``slot_ptr[k]:slot_ptr[k+1]``: its pairs in the order of the gather
+    index ``(gptr, gcodes)`` (increasing partner id), then its bonds in the order of
+    ``(bptr, bcodes)``, so pass 2 sums a contiguous run in the same order as walking the two
+    gather indexes would. Returns ``(slot_ptr (n+1,), pair_slot (P, 2), bond_slot (B, 2))``
+    (int64; column 0 the slot of the pair's i, column 1 of its j).
+    """
+    n = gptr.shape[0] - 1
+    slot_ptr = np.zeros(n + 1, np.int64)
+    for k in range(n):
+        slot_ptr[k + 1] = slot_ptr[k] + (gptr[k + 1] - gptr[k]) + (bptr[k + 1] - bptr[k])
+    pair_slot = np.empty((n_pairs, 2), np.int64)
+    bond_slot = np.empty((n_bonds, 2), np.int64)
+    for k in range(n):
+        s = slot_ptr[k]
+        for e in range(gptr[k], gptr[k + 1]):
+            pair_slot[gcodes[e] >> 1, gcodes[e] & 1] = s
+            s += 1
+        for e in range(bptr[k], bptr[k + 1]):
+            bond_slot[bcodes[e] >> 1, bcodes[e] & 1] = s
+            s += 1
+    return slot_ptr, pair_slot, bond_slot
+
+
+@jit
+def pair_bonds(ptr, pair_j, bond_ij, bond_status):
+    """Which intact bond goes with which pair of the list: ``(pair_bond (P,), lone (L,))``.
+
+    ``pair_bond[p]`` is the bond joining the grains of pair p (``i < j``), -1 for none;
+    ``lone`` lists the intact bonds whose grains are not a pair of the list (stretched
+    beyond its reach), in bond order. Broken bonds are in neither. int32.
+    """
+    pair_bond = np.full(pair_j.shape[0], -1, np.int32)
+    lone = np.empty(bond_ij.shape[0], np.int32)
+    n_lone = 0
+    for b in range(bond_ij.shape[0]):
+        if bond_status[b] != 0:
+            continue
+        i = bond_ij[b, 0]
+        j = bond_ij[b, 1]
+        found = -1
+        if 0 <= i < ptr.shape[0] - 1:
+            lo = ptr[i]
+            hi = ptr[i + 1]
+            while lo < hi:  # the row is sorted by j
+                mid = (lo + hi) // 2
+                if pair_j[mid] < j:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if lo < ptr[i + 1] and pair_j[lo] == j:
+                found = lo
+        if found >= 0:
+            pair_bond[found] = b
+        else:
+            lone[n_lone] = b
+            n_lone += 1
+    return pair_bond, lone[:n_lone].copy()
