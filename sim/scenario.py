@@ -436,8 +436,10 @@ class Scenario:
         """About how many bytes a run's frame log takes (before it runs), bytes.
 
         ``particles`` defaults to an estimate from the pile's area (0.8 packing fraction).
-        A frame holds 52 bytes per grain and 41 per contact (about 2.5 per grain in a bonded
-        2-D pile), plus about 1.5 kB of Arrow framing and scalar channels.
+        A version-1 frame holds 52 bytes per grain and 41 per contact (about 2.5 per grain in
+        a bonded 2-D pile), plus about 1.5 kB of Arrow framing and scalar channels; the
+        writer's format (version 3) takes :data:`LOG_SIZE_FACTOR` of that with whole frames
+        only, and less with its difference frames (docs/log-format.md), so this errs high.
         """
         if particles is None:
             r = self.pile.particle_diameter / 2
@@ -446,7 +448,12 @@ class Scenario:
             area = self.pile.height * (flat + run_out / 2)
             particles = int(0.8 * max(area, 0.0) / (math.pi * r * r))
         frames = self.run.duration / self.run.frame_interval + 1
-        return frames * (52 * particles + 41 * 2.5 * particles + 1500)
+        return LOG_SIZE_FACTOR * frames * (52 * particles + 41 * 2.5 * particles + 1500)
+
+
+#: A format-3 log of whole frames against format 1, measured on a paper run (1001 frames of
+#: 1194 grains): 48.03 MB / 161.83 MB; with its difference frames it took 38.33 MB
+LOG_SIZE_FACTOR = 0.30
 
 
 #: fields an older log's scenario may lack, with the value that reproduces the model it ran

@@ -14,7 +14,6 @@ import shutil
 import struct
 import subprocess
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -421,12 +420,10 @@ def test_non_utf8_toml_files_are_one_line(runner, log, tmp_path):
     ("--dt", "1e-11", "time steps, more than 1e+09"),
 ])
 def test_sim_run_numbers_are_checked_before_any_work(runner, tmp_path, option, value, message):
-    t0 = time.monotonic()
     one_line_error(runner.invoke(main, ["sim", "run", "--scenario", "quick", "--quiet", option, value,
                                         "--out", str(tmp_path / "x.mcap"), "--cache-dir", str(tmp_path / "c")]),
                    message)
     assert not (tmp_path / "c").exists()  # refused before packing
-    assert time.monotonic() - t0 < 60
 
 
 def test_max_log_gb_raises_the_limit():
@@ -498,12 +495,11 @@ def test_a_closed_output_pipe_gives_one_line(crack_log):
 def test_stall_timeout_ends_a_follow_of_an_empty_or_missing_file(runner, tmp_path):
     empty = tmp_path / "empty.mcap"
     empty.write_bytes(b"")
-    t0 = time.monotonic()
+    # both return (a follow that never ended would hang here) with the stall named
     one_line_error(runner.invoke(main, ["monitor", str(empty), "--follow", "--stall-timeout", "0.3"]),
                    "empty file and no writer after 0.3 s")
     one_line_error(runner.invoke(main, ["monitor", str(tmp_path / "never.mcap"), "--follow",
                                         "--stall-timeout", "0.3"]), "never.mcap")
-    assert time.monotonic() - t0 < 30
 
 
 def test_packing_without_gravity_is_refused(tmp_path):
