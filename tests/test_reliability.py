@@ -429,7 +429,7 @@ def test_sim_run_numbers_are_checked_before_any_work(runner, tmp_path, option, v
 def test_max_log_gb_raises_the_limit():
     from sim.run import check_log_size
 
-    s = load_scenario("quick").with_overrides(frame_interval=1e-6)
+    s = load_scenario("quick").with_overrides(frame_interval=2e-7)  # about 17 GB of log
     with pytest.raises(ScenarioError, match="raise --max-log-gb"):
         check_log_size(s, 5e9)
     assert check_log_size(s, 1e12) > 5e9
