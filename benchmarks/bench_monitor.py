@@ -218,13 +218,14 @@ if variant not in ("no_warm_up", "as_before"):
     online.prepare_live()  # as slopewatch monitor --follow does before it opens the log
 # where a frame's time goes: collector pauses, and per frame the wait+read+decode (fetch) and
 # the work up to the watched region's line (to_line), timed around the sink
-pauses, marks, handed = [], [], {}
+pauses, marks, handed, written = [], [], {}, {}
 gc.callbacks.append(lambda phase, info: pauses.append((phase, time.perf_counter())))
 class Timed(sinks.JsonLinesSink):
     def write(self, event):
         super().write(event)
         if event.type == "metrics" and event.region == "II":
             marks.append(("line", event.frame, time.perf_counter()))
+            written[event.frame] = time.time()  # the line is on stdout (flushed): printed
 real_events = online.Monitor._events
 def events(self, record):
     marks.append(("start", getattr(record, "index", None), time.perf_counter()))
@@ -240,7 +241,8 @@ gc_ms = [1e3 * (b[1] - a[1]) for a, b in zip(pauses, pauses[1:]) if a[0] == "sta
 starts = {k: t for kind, k, t in marks if kind == "start"}
 work = [1e3 * (t - starts[k]) for kind, k, t in marks if kind == "line" and k in starts]
 print(json.dumps({"gc_pauses": len(gc_ms), "gc_pause_ms_max": max(gc_ms, default=0.0),
-                  "gc_pause_ms_total": sum(gc_ms), "work_to_line_ms": work, "handed": handed}),
+                  "gc_pause_ms_total": sum(gc_ms), "work_to_line_ms": work, "handed": handed,
+                  "written": written}),
       file=sys.stderr, flush=True)
 """
 LATENCY_VARIANTS = ("now", "poll_2ms", "gc_on", "no_warm_up", "as_before")
@@ -281,7 +283,15 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
     # flush -> record handed to the monitor: poll wait, read, parse, decode (and scheduling)
     fetch = np.array([(inside["handed"][str(k)] - flushed[k]) * 1e3 for k in sorted(flushed)
                       if str(k) in inside["handed"]])
+    # flush -> the line printed (written and flushed to stdout by the monitor); ``lat`` adds the
+    # hop through the pipe to this process and its wake-up, which a terminal or a log shipper
+    # reading the monitor's output adds in its own way
+    printed = np.array([(inside["written"][str(k)] - flushed[k]) * 1e3 for k in sorted(flushed)
+                        if str(k) in inside["written"]])
     return {
+        "printed_latency_median_ms": float(np.median(printed)),
+        "printed_latency_p99_ms": float(np.percentile(printed, 99)),
+        "printed_latency_max_ms": float(printed.max()),
         "fetch_ms_median": float(np.median(fetch)), "fetch_ms_p99": float(np.percentile(fetch, 99)),
         "fetch_ms_max": float(fetch.max()),
         "variant": variant,
