@@ -18,6 +18,7 @@ import numba
 import numpy as np
 
 from sim.kernels import layer
+from sim.kernels.sort import insertion_sort
 
 layer.prefer_openmp()  # the simulator's threading-layer choice, before any parallel call
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -49,13 +50,7 @@ def csr(n, ei, ej):
     w = 0
     for u in range(n):
         lo, hi = ptr[u], ptr[u + 1]
-        for a in range(lo + 1, hi):
-            x = idx[a]
-            b = a - 1
-            while b >= lo and idx[b] > x:
-                idx[b + 1] = idx[b]
-                b -= 1
-            idx[b + 1] = x
+        insertion_sort(idx, lo, hi)
         start = w
         for a in range(lo, hi):
             if w == start or idx[a] != idx[w - 1]:

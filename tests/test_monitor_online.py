@@ -295,7 +295,7 @@ def test_monitoring_a_log_never_imports_the_engine(log_path):
             "import itertools; "
             f"records, s = open_records({str(log_path)!r}); run(itertools.islice(records, 8), Monitor(s)); "
             "print(sorted(m for m in sys.modules if m.startswith(('sim.kernels.', 'sim.engine')) "
-            "and m != 'sim.kernels.layer'))")
+            "and m not in ('sim.kernels.layer', 'sim.kernels.sort')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import jit
+from .sort import insertion_sort
 
 
 @jit
@@ -88,15 +89,8 @@ def build_pairs(pos, radius, skin):
                                 pi[ptr[i] + m] = i
                                 m += 1
             if rep == 1:
-                # insertion sort of the row: the list must not depend on the cell grid
-                a = ptr[i]
-                for u in range(a + 1, a + m):
-                    v = pj[u]
-                    w = u - 1
-                    while w >= a and pj[w] > v:
-                        pj[w + 1] = pj[w]
-                        w -= 1
-                    pj[w + 1] = v
+                # sort the row: the list must not depend on the cell grid
+                insertion_sort(pj, ptr[i], ptr[i] + m)
     return ptr, pi, pj
 
 
