@@ -28,7 +28,8 @@ e = Engine(s, np.stack([x, np.full(n, s.box.y_floor + 0.01)], axis=1), np.full(n
 e.advance(2)
 # active_layer: a 1-thread engine runs serial kernels and never starts the layer itself
 print(json.dumps({"layer": active_layer(), "threads": e.threads, "auto": e._chooser is not None,
-                  "wait": os.environ.get("OMP_WAIT_POLICY"), "num_threads": numba.config.NUMBA_NUM_THREADS}))
+                  "wait": os.environ.get("OMP_WAIT_POLICY"), "spin": os.environ.get("GOMP_SPINCOUNT"),
+                  "num_threads": numba.config.NUMBA_NUM_THREADS}))
 """
 
 
@@ -55,7 +56,7 @@ def available_layers() -> list[str]:
 def test_default_layer_is_the_first_available_of_the_documented_order():
     got = probe()
     assert got["layer"] == available_layers()[0]
-    assert got["wait"] == "PASSIVE"
+    assert got["wait"] is None and got["spin"] == layer.SPINCOUNT
     assert got["auto"]  # the thread count is chosen by timing
 
 

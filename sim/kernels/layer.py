@@ -5,12 +5,16 @@ paper-size pile is two parallel regions of 0.04-0.13 ms of work each -- the orde
 OpenMP, then workqueue, then TBB, set before the first parallel call (importing
 :mod:`sim.kernels` does it); ``benchmarks/bench_sim.py --layers`` measures the three.
 
-OpenMP's threads wait for work passively here (``OMP_WAIT_POLICY=PASSIVE``, asleep in the
-kernel) instead of GNU OpenMP's default of spinning: on a machine whose cores are busy with
-other work, a spinning thread takes the core from the thread that holds the rest of the step,
-and the 2-thread step ran 5-15x slower than one thread (bench_sim, load 3-6 on 2 cores:
-0.1-0.6e6 against 2-3.5e6 particle-steps/s); passive, it ran as fast as one thread or faster.
-Waking a sleeping thread costs a few microseconds a region (empty region 4 us against 2 us).
+OpenMP's idle threads spin briefly before they sleep here (``GOMP_SPINCOUNT=30000``, some tens
+of microseconds) instead of GNU OpenMP's default of 300000 spins: on an idle machine a thread
+put to sleep between the step's regions takes 50-80 us to wake (empty region 78 us against 1.6
+us spinning, bench_sim on the paper pile, load 1.1), which made the 2-thread step slower than
+one thread (bonds on 7.5e6 against 1.08e7); with the short spin it ran 1.8-2.0e7, 1.8x one
+thread. On a machine whose cores are busy, any spinning thread takes the core from the thread
+that holds the rest of the step (2 threads 0.94e6 particle-steps/s at load 1.6 from two other
+processes), and there the :class:`ThreadChooser` below keeps one thread, whose serial kernels
+leave the OpenMP threads asleep (the engine's own choice: 1.05e7 against 1.07e7 with threads
+that never spin, ``OMP_WAIT_POLICY=PASSIVE``, same minutes).
 
 The user still decides: ``NUMBA_THREADING_LAYER`` (a named layer),
 ``NUMBA_THREADING_LAYER_PRIORITY`` (an order), ``OMP_WAIT_POLICY`` and ``GOMP_SPINCOUNT`` in the
@@ -36,11 +40,13 @@ import numba
 
 #: layer order set before the first parallel call, fastest first
 PRIORITY = ("omp", "workqueue", "tbb")
+#: spins of an idle GNU OpenMP thread before it sleeps (see the module docstring)
+SPINCOUNT = "30000"
 
 
 def prefer_openmp() -> bool:
     """Put OpenMP first in numba's layer order unless the user chose a layer or an order, and
-    make OpenMP's idle threads sleep unless the user chose how they wait.
+    make OpenMP's idle threads spin only briefly unless the user chose how they wait.
 
     Both go into the environment, so child processes (the sweep's workers) and numba's own
     config reloads keep them (the OpenMP runtime reads its variables when numba loads it, at
@@ -48,7 +54,7 @@ def prefer_openmp() -> bool:
     effect before numba starts its threads.
     """
     if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
-        os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+        os.environ["GOMP_SPINCOUNT"] = SPINCOUNT
     if "NUMBA_THREADING_LAYER" in os.environ or "NUMBA_THREADING_LAYER_PRIORITY" in os.environ:
         return False
     os.environ["NUMBA_THREADING_LAYER_PRIORITY"] = " ".join(PRIORITY)
