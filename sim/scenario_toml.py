@@ -20,7 +20,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .scenario import _SECTIONS, REQUIRED_SECTIONS, Scenario, ScenarioError, _name_plate, _number
+from .scenario import _SECTIONS, REQUIRED_SECTIONS, Scenario, ScenarioError, _from_json, _name_plate, _number
 
 
 def builtin_scenarios() -> tuple[str, ...]:
@@ -112,8 +112,7 @@ def toml_value(scenario: Scenario, key: str) -> Any:
         if table is None or name not in {f.name for f in dataclasses.fields(table)}:
             raise ScenarioError(f"unknown scenario key {key!r}")
         return getattr(table, name)
-    value = getattr(table, field_scale[0])
-    return value / field_scale[1] if field_scale[1] != 1.0 else value
+    return getattr(table, field_scale[0]) / field_scale[1]
 
 
 def plate_override(text: str | None) -> dict[str, Any]:
@@ -182,18 +181,10 @@ def scenario_from_toml(data: dict[str, Any], source: str = "scenario") -> Scenar
     top = {}
     if "name" in data:
         top["name"] = str(data["name"])
-    if "seed" in data:
-        seed = data["seed"]
-        if isinstance(seed, bool) or not isinstance(seed, int):
-            raise ScenarioError(f"{source}: seed must be an integer, got {seed!r}")
-        top["seed"] = seed
-    if "strength_reduction" in data:
-        top["strength_reduction"] = _number(data["strength_reduction"], f"{source}: strength_reduction")
-    if "strength_reduction_rolling" in data:
-        flag = data["strength_reduction_rolling"]
-        if not isinstance(flag, bool):
-            raise ScenarioError(f"{source}: strength_reduction_rolling must be true or false, got {flag!r}")
-        top["strength_reduction_rolling"] = flag
+    # the other top-level keys are checked as a log's scenario is (by their field's type)
+    for f in dataclasses.fields(Scenario):
+        if f.name in data and f.name in _TOP_KEYS - {"name"}:
+            top[f.name] = _from_json(data[f.name], f, f"{source}: {f.name}")
     scenario = Scenario(**top, **sections)
     scenario.validate(source)
     return scenario
