@@ -3,12 +3,12 @@
 The tangential bond strength and tan(friction angle) are divided by k (the normal bond
 strength is kept), and the rolling-friction coefficient too when the scenario says so
 (:attr:`sim.scenario.Scenario.strength_reduction_rolling`: rolling resistance standing in for
-grain shape and interlocking is part of the friction angle); the slope's safety factor is the critical k: the largest k at which it is
-still stable. The paper's failure criterion: "the velocity time histories [of E] ... do not
-return to zero at the end of the loading period, but remain a fixed state". Here: the slope
-failed at k when probe E (its followed grains: a fixed bin empties once the crest has slid
-away, and would then read "at rest" while the slope still moves) is not at rest over the last
-``window`` of the run, "at rest" meaning a speed below ``velocity_threshold``; both default
+grain shape and interlocking is part of the friction angle); the slope's safety factor is the
+critical k: the largest k at which it is still stable. The paper's failure criterion: "the
+velocity time histories [of E] ... do not return to zero at the end of the loading period, but
+remain a fixed state". Here: the slope failed at k when probe E (its followed grains: a fixed
+bin empties once the crest has slid away, and would then read "at rest" while the slope still
+moves) is not at rest over the last ``window`` of the run, "at rest" meaning a speed below ``velocity_threshold``; both default
 to :data:`replay.probe_e.REST_SPEED` and :data:`replay.probe_e.REST_WINDOW`, the one
 definition of rest that replay uses. Two alternatives are reported beside it for every run:
 the bond-break rate and the grains' kinetic energy over the end of the run.
@@ -126,6 +126,10 @@ def failure_measures(result: ReplayResult, window: float) -> dict[str, float]:
             "kinetic_energy_j": ke}
 
 
+#: what k divides in every scenario (eqs. 13-14); the rolling friction is added when asked
+ALWAYS_REDUCED = ("bond shear strength", "tan(friction)")
+
+
 @dataclass(frozen=True)
 class SrmResult:
     """Per-position bisections, every run's row, and the overall factor."""
@@ -135,7 +139,7 @@ class SrmResult:
     velocity_threshold: float
     window: float = REST_WINDOW
     #: what k divides, in words (printed and written with the result)
-    reduces: tuple[str, ...] = ("bond shear strength", "tan(friction)")
+    reduces: tuple[str, ...] = ALWAYS_REDUCED
     #: (position, k) -> (t s, speed m/s) of E's followed grains, the series each verdict read
     e_speed: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
@@ -180,8 +184,8 @@ def _diff(a, b):
 def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", "B", "C"),
         k_min: float = 1.0, k_max: float = 1.5, tolerance: float = 0.005,
         velocity_threshold: float = REST_SPEED, window: float = REST_WINDOW, duration: float | None = None,
-        reduce_rolling: bool | None = None, workers: int | None = None, scheduler: str | None = None, runs_dir=None, cache_dir=None,
-        on_run: Callable[[RunOutcome], None] | None = None) -> SrmResult:
+        reduce_rolling: bool | None = None, workers: int | None = None, scheduler: str | None = None,
+        runs_dir=None, cache_dir=None, on_run: Callable[[RunOutcome], None] | None = None) -> SrmResult:
     """Find the critical strength-reduction factor for each position by bisection.
 
     Parameters
@@ -231,7 +235,7 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
                 rows.append({"position": p, "k": k, "failed": failed, **m,
                              "e_settle_time_s": e.return_to_rest(speed=velocity_threshold, window=window),
                              **result.run_summary.to_dict()})
-    reduces = ("bond shear strength", "tan(friction)") + (("rolling friction",) if base.strength_reduction_rolling else ())
+    reduces = ALWAYS_REDUCED + (("rolling friction",) if base.strength_reduction_rolling else ())
     return SrmResult(positions=searches, rows=rows, velocity_threshold=velocity_threshold, window=window,
                      reduces=reduces, e_speed=e_speed)
 
