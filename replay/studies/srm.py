@@ -1,17 +1,18 @@
 """Strength-reduction safety factor (paper section 4.2, eqs. 13-15).
 
-The tangential bond strength and tan(friction angle) are divided by k (the normal bond
-strength is kept), and the rolling-friction coefficient too when the scenario says so
+The tangential bond strength and tan(friction angle) are divided by k (the normal bond strength
+is kept), and the rolling-friction coefficient too when the scenario says so
 (:attr:`sim.scenario.Scenario.strength_reduction_rolling`: rolling resistance standing in for
 grain shape and interlocking is part of the friction angle); the slope's safety factor is the
 critical k: the largest k at which it is still stable. The paper's failure criterion: "the
 velocity time histories [of E] ... do not return to zero at the end of the loading period, but
 remain a fixed state". Here: the slope failed at k when probe E (its followed grains: a fixed
 bin empties once the crest has slid away, and would then read "at rest" while the slope still
-moves) is not at rest over the last ``window`` of the run, "at rest" meaning a speed below ``velocity_threshold``; both default
-to :data:`replay.probe_e.REST_SPEED` and :data:`replay.probe_e.REST_WINDOW`, the one
-definition of rest that replay uses. Two alternatives are reported beside it for every run:
-the bond-break rate and the grains' kinetic energy over the end of the run.
+moves) is not at rest over the last ``window`` of the run, "at rest" meaning a speed below
+``velocity_threshold``; both default to :data:`replay.probe_e.REST_SPEED` and
+:data:`replay.probe_e.REST_WINDOW`, the one definition of rest that replay uses. Two
+alternatives are reported beside it for every run: the bond-break rate and the grains' kinetic
+energy over the end of the run.
 
 The search is a bisection per position on [k_min, k_max]; the positions' runs of one round go
 to the executor together, so they run in parallel.
