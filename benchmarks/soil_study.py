@@ -35,6 +35,7 @@ Replays are cached beside the logs (``<log>.score.json``) and redone when the lo
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -190,13 +191,20 @@ def collect(sweeps: list[Path], workers: int) -> tuple[list[dict], list[str]]:
 
 
 def _lever_in_log(log: str | None, key: str):
-    from sim.log import open_log
-    from sim.scenario import Scenario, toml_value
+    from sim.scenario import toml_value
 
-    if not log or not Path(log).exists():
-        return None
+    scenario = _log_scenario(log) if log and Path(log).exists() else None
+    return None if scenario is None else toml_value(scenario, key)
+
+
+@functools.lru_cache(maxsize=None)
+def _log_scenario(log: str):
+    """A log's scenario, read once however many levers are asked of it."""
+    from sim.log import open_log
+    from sim.scenario import Scenario
+
     with open_log(log) as lg:
-        return toml_value(Scenario.from_dict(lg.scenario, log), key)
+        return Scenario.from_dict(lg.scenario, log)
 
 
 def main() -> None:
