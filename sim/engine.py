@@ -6,14 +6,18 @@ I = 2/5 m r^2). Contacts are Hertz-Mindlin (no-slip) with Tsuji damping, Coulomb
 rolling friction (:mod:`sim.kernels.contact`); bonds are parallel bonds (Potyondy & Cundall
 2004, EDEM "Hertz-Mindlin with bonding", :mod:`sim.kernels.bond`) added on top of the base
 contact. Walls: left, right, floor of the scenario box; a rigid horizontal plate of finite
-width moving down at constant speed for the loading period. Everything is SI.
+width, driven down at constant speed for the loading period, either rigidly (displacement
+control) or through a compliant loading frame (a spring and dashpot: the plate then has a
+mass and follows the soil when it gives way, as under a load). Everything is SI.
 
 Choices the paper leaves open (documented here once):
 
 * walls and the plate are rigid in geometry and have the grains' elastic constants (E*, G*
   of two grains of Tab. 1, R* = r, m* = m): the paper's plate is metal, but a steel-stiff plate
   would only stiffen the contacts of the few grains under it while halving the stable time step;
-  the plate is a kinematic boundary, what matters is its prescribed motion;
+  on a rigid frame the plate is a kinematic boundary, what matters is its prescribed motion;
+  on a compliant frame its contacts still treat it as infinitely heavy (m* = m: the paper
+  plate's mass is ~85 grains', so m* would differ by ~1 %);
 * grain-wall and grain-plate friction is ``material.wall_friction``, not strength-reduced (k
   reduces the soil's friction, eq. 14, not the soil-steel interface);
 * the automatic time step is ``run.dt_safety`` times the smallest of the Rayleigh time step
@@ -72,13 +76,22 @@ class BlowUpError(RuntimeError):
 
 @dataclass(frozen=True)
 class PlateMotion:
-    """The plate: centre x, bottom y at t = 0, width (m), downward speed (m/s), moving time (s)."""
+    """The plate: centre x, bottom y at t = 0, width (m), downward speed (m/s), moving time (s).
+
+    The speed and moving time prescribe the loading frame's motion (the crosshead). With
+    ``frame_stiffness`` = 0 (rigid) the plate moves exactly so. With ``frame_stiffness`` > 0
+    (N/m) the plate is a body of ``mass`` (kg) tied to that motion by a spring and a dashpot of
+    critical-damping ratio ``frame_damping``: it follows the soil when the soil gives way.
+    """
 
     x_center: float
     y_bottom0: float
     width: float
     speed: float
     load_duration: float
+    frame_stiffness: float = 0.0
+    mass: float = 0.0
+    frame_damping: float = 0.0
 
 
 #: neighbour-list skin as a fraction of the smallest radius (rebuild after skin/2 of travel)
@@ -202,6 +215,7 @@ class Engine:
         self._torque = np.zeros(n)
         self._plate_f = np.zeros((n, 2))
         self._plate = np.zeros(7)  # on, x, y0, width, speed, duration, t0
+        self._frame = np.zeros(P.N_FRAME)  # the plate's loading frame (rigid: all 0)
         self._gptr = None  # no neighbour list yet
         self._set_bonds(np.zeros((0, 2), np.int32), np.zeros(0, np.int8), np.zeros((0, 3)),
                         np.zeros((0, 2)), np.zeros((0, 3)))
@@ -307,7 +321,7 @@ class Engine:
                       self._pair_k, self._pair_hist, self._pair_slot, self._pair_bond, self._lone_bonds,
                       self._bond_ij, self._bond_status, self._bond_state, self._bond_rep,
                       self._bond_slot, self._bond_break, self._slot_ptr, self._slots, self._wall_xi,
-                      self._force, self._torque, self._plate_f, self._ref_pos, self._prm, out)
+                      self._force, self._torque, self._plate_f, self._ref_pos, self._prm, self._frame, out)
             done, status, culprit = int(out[0]), int(out[1]), int(out[2])
             self._k += done
             self.steps += done
@@ -402,15 +416,21 @@ class Engine:
 
     def set_plate(self, plate: PlateMotion | None) -> None:
         """Put the plate in (it starts moving at the current time ``t``) or take it out."""
+        self._frame[:] = 0.0
         if plate is None:
             self._plate[:] = 0.0
         else:
             vals = (plate.x_center, plate.y_bottom0, plate.width, plate.speed, plate.load_duration)
-            if not all(math.isfinite(v) for v in vals) or plate.width <= 0 or plate.speed < 0 \
-                    or plate.load_duration < 0:
+            frame = (plate.frame_stiffness, plate.mass, plate.frame_damping)
+            if not all(math.isfinite(v) for v in vals + frame) or plate.width <= 0 or plate.speed < 0 \
+                    or plate.load_duration < 0 or min(frame) < 0 or (plate.frame_stiffness > 0 >= plate.mass):
                 raise ValueError(f"bad plate motion {plate} (need finite values, width > 0, "
-                                 f"speed >= 0, load_duration >= 0)")
+                                 f"speed >= 0, load_duration >= 0, frame values >= 0 and a mass "
+                                 f"on a compliant frame)")
             self._plate[:] = (1.0, *vals, self.t)
+            if plate.frame_stiffness > 0:
+                k, m = plate.frame_stiffness, plate.mass
+                self._frame[:] = (k, m, 2.0 * plate.frame_damping * math.sqrt(k * m), plate.y_bottom0, 0.0)
         self._plate_to_params()
         self._wall_xi[:, 3] = 0.0
         self._plate_f[:] = 0.0
@@ -522,7 +542,7 @@ class Engine:
 
     def plate_position(self) -> tuple[float, float]:
         """(x centre, y bottom) of the plate, m (at the current time)."""
-        y, _ = ks.plate_bottom(self._prm, self.t)
+        y, _ = ks.plate_bottom(self._prm, self._frame, self.t)
         return (float(self._plate[1]), float(y))
 
     def kinetic_energy(self) -> float:
@@ -548,6 +568,7 @@ class Engine:
             "bond_status": self._bond_status, "bond_state": self._bond_state,
             "bond_rep": self._bond_rep, "bond_break": self._bond_break,
             "bond_reported": self._reported, "version": np.array([_STATE_VERSION]),
+            "plate_frame": self._frame,
         }
         return {k: np.array(v, copy=True) for k, v in arrays.items()}
 
@@ -582,6 +603,8 @@ class Engine:
         e._plate_f = np.array(g["plate_f"], np.float64)
         e._plate = np.array(g["plate"], np.float64)
         e._plate_to_params()
+        if "plate_frame" in state:  # states saved before compliant frames had a rigid one
+            e._frame = np.array(state["plate_frame"], np.float64).reshape(P.N_FRAME)
         bond_state = g["bond_state"].reshape(-1, 3 if version == 1 else 4)
         if version == 1:  # no damage column yet: brittle bonds, intact ones undamaged
             bond_state = np.column_stack([bond_state, (g["bond_status"] != 0).astype(np.float64)])

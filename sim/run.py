@@ -2,7 +2,9 @@
 
 Time ``t = 0`` is the start of loading. The plate's centre is at ``plate.x`` and its bottom
 starts ``plate.start_gap`` above the highest grain under it; it moves down at ``plate.speed``
-for ``plate.load_duration`` and then stops. The engine advances in chunks of
+for ``plate.load_duration`` and then stops (on a compliant loading frame,
+``plate.frame_stiffness`` > 0, that is the frame's motion, and the plate follows it through a
+spring: the log's plate samples are where the plate is). The engine advances in chunks of
 ``run.frame_interval``; the time step is the engine's (automatic or ``run.dt``) shortened just
 enough that a whole number of steps fills one frame interval, so frames fall exactly on
 multiples of the interval. The scenario written into the log carries that time step, so the
@@ -239,7 +241,9 @@ def run_scenario(scenario: Scenario, out: str | Path | IO[bytes], *, pile=None,
     p0 = engine.particles()
     plate = scenario.plate
     engine.set_plate(PlateMotion(x_center=plate.x, y_bottom0=plate_start_y(scenario, p0.x, p0.y, p0.radius),
-                                 width=plate.width, speed=plate.speed, load_duration=plate.load_duration))
+                                 width=plate.width, speed=plate.speed, load_duration=plate.load_duration,
+                                 frame_stiffness=plate.frame_stiffness, mass=plate.mass,
+                                 frame_damping=plate.frame_damping))
     members = probe_members(scenario, p0.x, p0.y)
     bonds_initial = engine.bond_tally()[0]
     stats = _Stats()

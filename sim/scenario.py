@@ -145,6 +145,17 @@ class Plate:
     load_duration: float = 1.0
     #: gap between the plate and the highest grain below it at t = 0, m
     start_gap: float = 0.0002
+    #: stiffness of the loading frame between the prescribed motion (``speed`` for
+    #: ``load_duration``: the crosshead's) and the plate, N/m. 0 = rigid: the plate moves
+    #: exactly as prescribed (displacement control). > 0: the plate is pressed down through
+    #: a spring (and a dashpot, ``frame_damping``), so the force it exerts is what the spring
+    #: holds and the plate follows the soil when the soil gives way, as a load does
+    frame_stiffness: float = 0.0
+    #: the plate's mass, kg (moves on a compliant frame only); steel, 10 x 10 mm, one grain
+    #: diameter (3 mm) deep as the model's slice of spheres: 2.4 g
+    mass: float = 0.0024
+    #: critical-damping ratio of the plate on the frame spring (c = 2 zeta sqrt(k M))
+    frame_damping: float = 1.0
     positions: dict[str, float] = field(
         default_factory=lambda: {k: v * 1e-3 for k, v in PAPER_PLATE_POSITIONS_MM.items()}
     )
@@ -378,6 +389,9 @@ class Scenario:
             ("plate.speed", self.plate.speed >= 0, "must be >= 0"),
             ("plate.load_duration", self.plate.load_duration >= 0, "must be >= 0"),
             ("plate.start_gap", self.plate.start_gap >= 0, "must be >= 0"),
+            ("plate.frame_stiffness", self.plate.frame_stiffness >= 0, "must be >= 0 (0 = a rigid frame)"),
+            ("plate.mass", self.plate.mass > 0, "must be > 0"),
+            ("plate.frame_damping", self.plate.frame_damping >= 0, "must be >= 0"),
             ("probe_e.radius", self.probe_e.radius > 0, "must be > 0"),
             ("probe_e.mode", self.probe_e.mode in PROBE_E_MODES, f"must be one of {', '.join(PROBE_E_MODES)}"),
             ("packing.settle_time", self.packing.settle_time >= 0, "must be >= 0"),
@@ -457,7 +471,9 @@ LOG_SIZE_FACTOR = 0.30
 
 
 #: fields an older log's scenario may lack, with the value that reproduces the model it ran
-_ADDED_LATER: dict[str, dict[str, Any]] = {"probe_e": {"mode": "followed"}, "bond": {"softening": 0.0}}
+_ADDED_LATER: dict[str, dict[str, Any]] = {"probe_e": {"mode": "followed"}, "bond": {"softening": 0.0},
+                                           "plate": {"frame_stiffness": 0.0, "mass": 0.0024,
+                                                     "frame_damping": 1.0}}
 _TOP_ADDED_LATER: dict[str, Any] = {"strength_reduction_rolling": False}
 
 _SECTIONS = {"box": Box, "pile": Pile, "material": Material, "bond": Bond, "plate": Plate,

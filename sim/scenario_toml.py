@@ -71,6 +71,9 @@ _TOML_KEYS: dict[str, dict[str, tuple[str, float]]] = {
         "speed_mm_s": ("speed", _MM),
         "load_duration_s": ("load_duration", 1.0),
         "start_gap_mm": ("start_gap", _MM),
+        "frame_stiffness_n_mm": ("frame_stiffness", 1e3),
+        "mass_g": ("mass", 1e-3),
+        "frame_damping": ("frame_damping", 1.0),
     },
     "probe_e": {"x_mm": ("x", _MM), "y_mm": ("y", _MM), "radius_mm": ("radius", _MM)},
     "packing": {

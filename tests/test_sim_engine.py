@@ -394,6 +394,56 @@ def test_plate_edge_pushes_a_grain_sideways(base):
     assert p.vx[0] > 0 and p.vy[0] < 0
 
 
+@pytest.mark.parametrize("zeta", [0.0, 1.0])
+def test_plate_on_a_compliant_frame_lags_its_crosshead_as_a_damped_oscillator(base, zeta):
+    # no grain in reach: the plate (mass M) hangs on the frame spring k and dashpot c from a
+    # crosshead that starts down at speed v. The lag e = y - y_c obeys M e'' + c e' + k e = 0,
+    # e(0) = 0, e'(0) = v: e = (v / w) sin(w t) undamped, e = v t exp(-w t) critically damped
+    s = scenario(base, gravity=0.0)
+    eng = Engine(s, np.array([[0.02, 0.0]]), np.array([R]))
+    k, mass, v, y0 = 5000.0, 0.0024, 0.005, 0.04
+    eng.set_plate(PlateMotion(x_center=-0.02, y_bottom0=y0, width=0.01, speed=v, load_duration=1.0,
+                              frame_stiffness=k, mass=mass, frame_damping=zeta))
+    w = math.sqrt(k / mass)
+    for t_end in (0.3 / w, 1.0 / w, 2.5 / w):
+        eng.advance(int(round(t_end / eng.dt)) - eng.steps)
+        t = eng.t
+        lag = eng.plate_position()[1] - (y0 - v * t)
+        want = v * t * math.exp(-w * t) if zeta else v / w * math.sin(w * t)
+        assert lag == pytest.approx(want, abs=2e-3 * v / w)
+    assert eng.plate_force() == (0.0, 0.0)
+
+
+def test_plate_on_a_compliant_frame_comes_to_rest_where_spring_and_grain_balance(base):
+    # a grain on the floor; the crosshead comes down 60 um past first touch and stops. At rest
+    # the plate's force on the grain is what the frame spring holds, k (y_plate - y_crosshead),
+    # and it is the Hertz force of the plate's overlap
+    s = scenario(base, restitution=0.3)
+    y = s.box.y_floor + R
+    eng = Engine(s, np.array([[0.0, y]]), np.array([R]))
+    k, speed, duration = 2000.0, 0.01, 6.5e-3
+    y0 = y + R + 5e-6
+    eng.set_plate(PlateMotion(x_center=0.001, y_bottom0=y0, width=0.004, speed=speed, load_duration=duration,
+                              frame_stiffness=k, mass=0.0024, frame_damping=1.0))
+    eng.advance(int(0.05 / eng.dt))
+    _, yp = eng.plate_position()
+    fx, fy = eng.plate_force()
+    crosshead = y0 - speed * duration
+    assert yp > crosshead  # the grain holds the plate above the crosshead: the spring is pressed
+    assert fy == pytest.approx(k * (yp - crosshead), rel=1e-6)
+    e_star, _, _ = hertz_constants(s)
+    delta_plate = R - (yp - eng.particles().y[0])
+    assert fy == pytest.approx(4 / 3 * e_star * math.sqrt(R) * delta_plate**1.5, rel=1e-3)
+    assert 0.05 < fy < k * (y0 - crosshead)  # the grain took a real share of the travel
+
+
+def test_a_compliant_frame_needs_a_plate_mass(base):
+    eng = Engine(base, np.array([[0.0, 0.0]]), np.array([R]))
+    with pytest.raises(ValueError, match="mass"):
+        eng.set_plate(PlateMotion(x_center=0.0, y_bottom0=0.01, width=0.004, speed=0.01, load_duration=1.0,
+                                  frame_stiffness=1000.0, mass=0.0))
+
+
 # --- persistence --------------------------------------------------------------------------
 
 
@@ -410,11 +460,13 @@ def small_bonded_pile(s, n_side=8):
     return eng
 
 
-def test_state_round_trip_resumes_bit_identically(base, tmp_path):
+@pytest.mark.parametrize("frame_stiffness", [0.0, 3000.0])
+def test_state_round_trip_resumes_bit_identically(base, tmp_path, frame_stiffness):
     s = replace(base, bond=replace(base.bond, strength_scale=0.002))  # weak bonds: some break
     eng = small_bonded_pile(s)
     top = float(eng.particles().y.max()) + R
-    eng.set_plate(PlateMotion(x_center=0.0, y_bottom0=top + 1e-5, width=0.006, speed=0.2, load_duration=1.0))
+    eng.set_plate(PlateMotion(x_center=0.0, y_bottom0=top + 1e-5, width=0.006, speed=0.2, load_duration=1.0,
+                              frame_stiffness=frame_stiffness, mass=0.0024, frame_damping=0.5))
     eng.advance(1500)
     path = tmp_path / "pile.npz"
     np.savez(path, **eng.state())

@@ -141,7 +141,7 @@ def kernel_step(eng, t):
                  e["_fixed"], e["_pair_i"], e["_pair_j"], e["_pair_k"], e["_pair_hist"], e["_pair_slot"],
                  e["_pair_bond"], e["_lone_bonds"], e["_bond_ij"], e["_bond_status"], e["_bond_state"], e["_bond_rep"], e["_bond_slot"],
                  e["_bond_break"], e["_slot_ptr"], e["_slots"], e["_wall_xi"], e["_force"],
-                 e["_torque"], e["_plate_f"], e["_ref_pos"], e["_prm"], out)
+                 e["_torque"], e["_plate_f"], e["_ref_pos"], e["_prm"], e["_frame"], out)
     return e, out
 
 

@@ -19,6 +19,9 @@ def test_units_are_converted_to_si():
     assert s.bond.normal_stiffness == pytest.approx(1670e9)
     assert s.bond.area == pytest.approx(math.pi * 0.0008**2)
     assert s.bond.polar_moment == pytest.approx(math.pi * 0.0008**4 / 2)
+    framed = scenario_from_toml({"plate": {"frame_stiffness_n_mm": 5, "mass_g": 2.4}}, "framed.toml")
+    assert (framed.plate.frame_stiffness, framed.plate.mass) == (pytest.approx(5000.0), pytest.approx(0.0024))
+    assert s.plate.frame_stiffness == 0.0  # the paper's plate: rigid, displacement-controlled
 
 
 def test_plate_positions_and_overrides():
@@ -83,6 +86,8 @@ def test_the_packing_never_sees_the_reduction_of_rolling_friction():
         ({"wind": {}}, r"unknown key\(s\) wind"),
         ({"seed": 1.5}, r"seed must be an integer"),
         ({"plate": {"position": "B", "x_mm": -60}}, r"plate.position or plate.x_mm, not both"),
+        ({"plate": {"frame_stiffness_n_mm": -1}}, r"plate.frame_stiffness must be >= 0 \(0 = a rigid frame\)"),
+        ({"plate": {"mass_g": 0}}, r"plate.mass must be > 0"),
     ],
 )
 def test_bad_values_give_one_line_errors(data, message):
@@ -128,8 +133,11 @@ def test_a_log_scenario_from_before_probe_mode_and_bond_softening_reads_as_the_m
 
     d = load_scenario("paper").to_dict()
     del d["probe_e"]["mode"], d["bond"]["softening"], d["strength_reduction_rolling"]
+    for key in ("frame_stiffness", "mass", "frame_damping"):
+        del d["plate"][key]
     s = Scenario.from_dict(d, "old.mcap")
     assert s.probe_e.mode == "followed" and s.bond.softening == 0.0 and s.strength_reduction_rolling is False
+    assert s.plate.frame_stiffness == 0.0  # a rigid plate, as every run before compliant frames
     del d["bond"]["damping"]  # a field every log has written is still required
     with pytest.raises(ScenarioError, match="'bond' lacks damping"):
         Scenario.from_dict(d, "old.mcap")

@@ -39,3 +39,13 @@ Y_CEILING = 29  # a grain above this y has been thrown out of the model, m
 GRAVITY_X = 30  # m/s^2 along +x (0 in the slope model; tilts gravity to model an incline)
 BOND_SOFTENING = 31  # post-peak softening of the bonds (0 = brittle; see sim.kernels.bond)
 N_PARAMS = 32
+
+# Layout of the plate's loading-frame vector ``frame (N_FRAME,)`` (SI): a plate on a compliant
+# frame is a body of its own, tied by a spring and dashpot to the prescribed motion (the
+# crosshead); FRAME_K = 0 is a rigid frame, the plate then moves exactly as prescribed.
+FRAME_K = 0  # frame spring stiffness, N/m (0 = rigid)
+FRAME_MASS = 1  # plate mass, kg
+FRAME_C = 2  # dashpot in parallel with the spring, N s/m
+FRAME_Y = 3  # plate bottom y, m (state)
+FRAME_VY = 4  # plate vertical velocity, m/s (state; at the half step, as the grains')
+N_FRAME = 5

@@ -53,14 +53,48 @@ TOO_FAST = 4
 
 
 @jit
-def plate_bottom(prm, t):
-    """y of the plate's bottom at time t, m, and its vertical velocity, m/s."""
+def crosshead_bottom(prm, t):
+    """The prescribed plate motion at time t: y of the bottom, m, and vertical velocity, m/s.
+
+    Down at ``PLATE_SPEED`` for ``PLATE_DURATION`` from ``PLATE_T0``, at rest before and after.
+    """
     s = t - prm[P.PLATE_T0]
     if s <= 0.0:
         return prm[P.PLATE_Y0], 0.0
     if s >= prm[P.PLATE_DURATION]:
         return prm[P.PLATE_Y0] - prm[P.PLATE_SPEED] * prm[P.PLATE_DURATION], 0.0
     return prm[P.PLATE_Y0] - prm[P.PLATE_SPEED] * s, -prm[P.PLATE_SPEED]
+
+
+@jit
+def plate_bottom(prm, frame, t):
+    """y of the plate's bottom at time t, m, and its vertical velocity, m/s: the prescribed
+    motion on a rigid frame, the plate's own state on a compliant one."""
+    if frame[P.FRAME_K] > 0.0:
+        return frame[P.FRAME_Y], frame[P.FRAME_VY]
+    return crosshead_bottom(prm, t)
+
+
+@jit
+def frame_step(t, plate_f, prm, frame):
+    """Advance a plate on a compliant loading frame one step, after pass 2 at time ``t``.
+
+    The plate (mass M) feels the soil's push (minus the sum of ``plate_f``, the plate's force
+    on each grain) and the frame: a spring k and dashpot c to the prescribed motion
+    ``(y_c, v_c)``, M a = F_soil - k (y - y_c) - c (v - v_c). It is stepped as the grains are
+    (leapfrog: force from y_n and v_{n-1/2}). Its weight is carried by the frame. Summed in
+    grain order on one thread, so the result does not depend on the thread count.
+    """
+    f = 0.0
+    for k in range(plate_f.shape[0]):
+        f -= plate_f[k, 1]
+    yc, vc = crosshead_bottom(prm, t)
+    y = frame[P.FRAME_Y]
+    v = frame[P.FRAME_VY]
+    f -= frame[P.FRAME_K] * (y - yc) + frame[P.FRAME_C] * (v - vc)
+    v += prm[P.DT] * f / frame[P.FRAME_MASS]
+    frame[P.FRAME_VY] = v
+    frame[P.FRAME_Y] = y + prm[P.DT] * v
 
 
 @jit_inline
@@ -314,7 +348,7 @@ def _gather_one(k, pos, vel, omega, radius, mass, slot_ptr, slots, wall_xi, forc
 
 @jit_parallel
 def particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, slot_ptr, slots, wall_xi, force,
-                  torque, plate_f, ref_pos, prm):
+                  torque, plate_f, ref_pos, prm, frame):
     """Pass 2: gather forces on every grain at time ``t``, then advance it one step.
 
     Returns how many grains have moved more than the rebuild distance since ``ref_pos``.
@@ -323,7 +357,7 @@ def particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, slot_ptr, sl
     dt = prm[P.DT]
     lim2 = prm[P.REBUILD_DISP2]
     moved = 0
-    plate_y, plate_vy = plate_bottom(prm, t)
+    plate_y, plate_vy = plate_bottom(prm, frame, t)
     for k in numba.prange(n):
         fx, fy, tq, roll = _gather_one(k, pos, vel, omega, radius, mass, slot_ptr, slots, wall_xi,
                                        force, torque, plate_f, plate_y, plate_vy, prm)
@@ -370,7 +404,7 @@ def check_state(pos, vel, omega, prm):
 def run_steps(n_steps, step0, t_origin, check_every, pos, vel, omega, radius, mass, inertia, fixed,
               pair_i, pair_j, pair_k, pair_hist, pair_slot, pair_bond, lone_bonds, bond_ij,
               bond_status, bond_state, bond_rep, bond_slot, bond_break, slot_ptr, slots, wall_xi,
-              force, torque, plate_f, ref_pos, prm, out):
+              force, torque, plate_f, ref_pos, prm, frame, out):
     """Take up to ``n_steps`` steps from global step ``step0`` (time ``t_origin + step dt``).
 
     Stops early after a step that needs a neighbour-list rebuild (status REBUILD) or when the
@@ -387,7 +421,9 @@ def run_steps(n_steps, step0, t_origin, check_every, pos, vel, omega, radius, ma
                        pair_slot, pair_bond, lone_bonds, bond_ij, bond_status, bond_state, bond_rep,
                        bond_slot, bond_break, slots, prm)
         moved = particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, slot_ptr, slots,
-                              wall_xi, force, torque, plate_f, ref_pos, prm)
+                              wall_xi, force, torque, plate_f, ref_pos, prm, frame)
+        if prm[P.PLATE_ON] != 0.0 and frame[P.FRAME_K] > 0.0:
+            frame_step(t, plate_f, prm, frame)
         s += 1
         if (step0 + s) % check_every == 0 or s == n_steps or moved > 0:
             status, culprit = check_state(pos, vel, omega, prm)
