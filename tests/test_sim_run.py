@@ -135,3 +135,25 @@ def test_probe_channel_follows_the_scenario_mode(quick_pile, tmp_path):
         # the simulator averages float64 velocities, replay the float32 ones a version-2 log stores
         assert np.allclose([p.vy for p in probe], series.vy, rtol=1e-6, atol=1e-9)
         assert [p.n for p in probe] == list(series.n)
+
+
+def test_a_compliant_frame_drives_the_plate_through_its_spring(quick_pile, tmp_path):
+    """On a compliant frame the log's plate samples are the plate's own motion: while it is
+    free it follows the crosshead, and once it presses on the pile the force it logs is what
+    the frame spring holds, k (y_plate - y_crosshead)."""
+    from dataclasses import replace
+
+    base = short_quick(duration=0.08, frame_interval=0.002)
+    k = 2000.0
+    s = replace(base, plate=replace(base.plate, frame_stiffness=k, speed=0.01))
+    out = tmp_path / "framed.mcap"
+    run_scenario(s, out, pile=quick_pile)
+    plates = [r for r in read_records(out) if isinstance(r, PlateSample)]
+    y0 = plates[0].y
+    loaded = [p for p in plates if p.fy > 0.05]
+    assert len(loaded) >= 5, "the plate hardly pressed on the pile"
+    for p in loaded:
+        crosshead = y0 - s.plate.speed * min(p.t, s.plate.load_duration)
+        assert p.y > crosshead  # held up by the pile: the spring is pressed
+        # spring force = soil force, up to the plate's M a and the dashpot's c (v - v_c) < 0.05 N here
+        assert p.fy == pytest.approx(k * (p.y - crosshead), abs=0.05 + 0.05 * p.fy)
