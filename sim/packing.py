@@ -243,7 +243,8 @@ def packing_scenario(scenario: Scenario) -> Scenario:
     Everything a run may change without re-packing is reset to a fixed value here, so the
     packing cannot depend on it even by accident.
     """
-    return replace(scenario, name="packing", strength_reduction=1.0, strength_reduction_rolling=False, plate=type(scenario.plate)(),
+    return replace(scenario, name="packing", strength_reduction=1.0, strength_reduction_rolling=False,
+                   strength_reduction_normal=False, plate=type(scenario.plate)(),
                    probe_e=type(scenario.probe_e)(),
                    run=replace(scenario.run, dt=0.0, duration=1.0, frame_interval=0.001))
 

@@ -211,13 +211,20 @@ class Scenario:
     name: str = "paper"
     seed: int = 1
     #: strength-reduction factor k (eqs. 13-14): divides the tangential bond strength and
-    #: tan(friction angle); the normal bond strength is unchanged
+    #: tan(friction angle); the normal bond strength is unchanged unless
+    #: ``strength_reduction_normal``
     strength_reduction: float = 1.0
     #: k also divides the rolling-friction coefficient. Off by default (the paper's eqs. 13-14
     #: reduce c and tan(phi) only). A scenario whose rolling resistance stands in for grain shape
     #: and interlocking (quasi-2D discs, rolling friction >> Tab. 1's 0.001) turns it on: that
     #: resistance is then part of the soil's friction angle, which the reduction weakens
     strength_reduction_rolling: bool = False
+    #: k also divides the bonds' normal (tension + bending) strength. Off by default (eq. 13
+    #: reduces c, which the paper maps to the tangential bond strength). On, every strength of
+    #: the bond is reduced, as DEM strength-reduction studies of bonded models usually do
+    #: (parallel-bond tensile and cohesive strength and friction together): a bonded slope
+    #: whose tensile bonds alone hold it then fails at a finite k
+    strength_reduction_normal: bool = False
     box: Box = field(default_factory=Box)
     pile: Pile = field(default_factory=Pile)
     material: Material = field(default_factory=Material)
@@ -272,8 +279,10 @@ class Scenario:
 
     @property
     def effective_normal_strength(self) -> float:
-        """Normal bond strength, Pa (scaled; not reduced)."""
-        return self.bond.normal_strength * self.bond.strength_scale
+        """Normal bond strength, Pa (scaled): sigma / k when :attr:`strength_reduction_normal`,
+        else sigma (not reduced, as eqs. 13-14)."""
+        k = self.strength_reduction if self.strength_reduction_normal else 1.0
+        return self.bond.normal_strength * self.bond.strength_scale / k
 
     # --- (de)serialisation ------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -474,7 +483,7 @@ LOG_SIZE_FACTOR = 0.30
 _ADDED_LATER: dict[str, dict[str, Any]] = {"probe_e": {"mode": "followed"}, "bond": {"softening": 0.0},
                                            "plate": {"frame_stiffness": 0.0, "mass": 0.0024,
                                                      "frame_damping": 1.0}}
-_TOP_ADDED_LATER: dict[str, Any] = {"strength_reduction_rolling": False}
+_TOP_ADDED_LATER: dict[str, Any] = {"strength_reduction_rolling": False, "strength_reduction_normal": False}
 
 _SECTIONS = {"box": Box, "pile": Pile, "material": Material, "bond": Bond, "plate": Plate,
              "probe_e": ProbeE, "packing": Packing, "run": Run}

@@ -89,7 +89,8 @@ _TOML_KEYS: dict[str, dict[str, tuple[str, float]]] = {
         "gravity_m_s2": ("gravity", 1.0),
     },
 }
-_TOP_KEYS = {"name", "seed", "strength_reduction", "strength_reduction_rolling", "description"}
+_TOP_KEYS = {"name", "seed", "strength_reduction", "strength_reduction_rolling", "strength_reduction_normal",
+             "description"}
 
 
 def toml_value(scenario: Scenario, key: str) -> Any:

@@ -57,11 +57,14 @@ def test_srm_runs_for_the_duration_asked(tmp_path, pile_cache, quick_pile):
     from replay.studies.srm import srm
 
     result = srm("quick", positions=["A"], k_min=1.0, k_max=1.5, tolerance=0.5, duration=0.03,
-                 reduce_rolling=True, workers=1, runs_dir=tmp_path / "runs", cache_dir=pile_cache)
+                 reduce_rolling=True, reduce_normal=True, workers=1, runs_dir=tmp_path / "runs",
+                 cache_dir=pile_cache)
     assert result.rows and result.rows[0]["k"] == 1.0
-    assert result.to_dict()["reduces"] == ["bond shear strength", "tan(friction)", "rolling friction"]
+    assert result.to_dict()["reduces"] == ["bond shear strength", "tan(friction)", "rolling friction",
+                                           "bond normal strength"]
     for r in result.rows:
         with open_log(r["log"]) as log:
             assert log.t_end == pytest.approx(0.03)
             # the runs ran with the rolling resistance reduced too
             assert log.scenario["strength_reduction_rolling"] is True
+            assert log.scenario["strength_reduction_normal"] is True

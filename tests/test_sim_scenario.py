@@ -64,14 +64,30 @@ def test_strength_reduction_divides_rolling_friction_when_the_scenario_says_so()
         Scenario.from_dict({**s.to_dict(), "strength_reduction_rolling": "yes"}, "log")
 
 
-def test_the_packing_never_sees_the_reduction_of_rolling_friction():
+def test_strength_reduction_divides_the_bonds_normal_strength_when_the_scenario_says_so():
+    from dataclasses import replace
+
+    base = load_scenario("paper-soil")
+    s = replace(base, strength_reduction_normal=True).with_overrides(strength_reduction=1.25)
+    assert s.effective_normal_strength == pytest.approx(base.effective_normal_strength / 1.25)
+    assert s.effective_shear_strength == pytest.approx(base.effective_shear_strength / 1.25)
+    assert replace(s, strength_reduction_normal=False).effective_normal_strength == base.effective_normal_strength
+    toml = scenario_from_toml({"strength_reduction_normal": True, "strength_reduction": 2.0}, "s.toml")
+    assert toml.effective_normal_strength == pytest.approx(Scenario().effective_normal_strength / 2)
+    assert Scenario.from_dict(s.to_dict(), "log").effective_normal_strength == s.effective_normal_strength
+    with pytest.raises(ScenarioError, match="s.toml: strength_reduction_normal must be true or false"):
+        scenario_from_toml({"strength_reduction_normal": "no"}, "s.toml")
+
+
+def test_the_packing_never_sees_the_reduction_of_rolling_friction_or_normal_strength():
     from dataclasses import replace
 
     from sim.packing import packing_scenario, pile_key
 
     s = load_scenario("paper-soil")
-    on = replace(s, strength_reduction_rolling=True, strength_reduction=1.3)
+    on = replace(s, strength_reduction_rolling=True, strength_reduction_normal=True, strength_reduction=1.3)
     assert packing_scenario(on).effective_rolling_friction == s.material.rolling_friction
+    assert packing_scenario(on).effective_normal_strength == s.effective_normal_strength
     assert pile_key(on) == pile_key(s)
 
 
@@ -132,11 +148,12 @@ def test_a_log_scenario_from_before_probe_mode_and_bond_softening_reads_as_the_m
     from sim.scenario import Scenario, ScenarioError
 
     d = load_scenario("paper").to_dict()
-    del d["probe_e"]["mode"], d["bond"]["softening"], d["strength_reduction_rolling"]
+    del d["probe_e"]["mode"], d["bond"]["softening"], d["strength_reduction_rolling"], d["strength_reduction_normal"]
     for key in ("frame_stiffness", "mass", "frame_damping"):
         del d["plate"][key]
     s = Scenario.from_dict(d, "old.mcap")
     assert s.probe_e.mode == "followed" and s.bond.softening == 0.0 and s.strength_reduction_rolling is False
+    assert s.strength_reduction_normal is False
     assert s.plate.frame_stiffness == 0.0  # a rigid plate, as every run before compliant frames
     del d["bond"]["damping"]  # a field every log has written is still required
     with pytest.raises(ScenarioError, match="'bond' lacks damping"):

@@ -100,17 +100,20 @@ def validate(scenario: str, positions: str, seeds: str, tolerance: float, worker
 @click.option("--reduce-rolling/--keep-rolling", default=None,
               help="Whether k also divides the rolling-friction coefficient (default: the scenario's "
                    "strength_reduction_rolling).")
+@click.option("--reduce-normal/--keep-normal", default=None,
+              help="Whether k also divides the bonds' normal strength (default: the scenario's "
+                   "strength_reduction_normal; eqs. 13-14 keep it).")
 @workers_option
 @scheduler_option
 @runs_dir_option
 @out_option("Write the run table (Parquet) and the E speed figure into this folder.", "--report")
 @json_option
-def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_threshold, reduce_rolling, workers,
-        scheduler, runs_dir, out, as_json):
+def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_threshold, reduce_rolling, reduce_normal,
+        workers, scheduler, runs_dir, out, as_json):
     """Strength-reduction safety factor F_s for each plate position (paper section 4.2).
 
-    Bisects k (tangential bond strength and tan(friction) divided by k, and rolling friction
-    with --reduce-rolling) between --k-min and --k-max; a run failed when the E velocity has
+    Bisects k (tangential bond strength and tan(friction) divided by k, rolling friction
+    with --reduce-rolling, the bonds' normal strength with --reduce-normal) between --k-min and --k-max; a run failed when the E velocity has
     not returned to near zero at its end.
     """
     from .srm import srm as run_srm, write_report
@@ -124,7 +127,7 @@ def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_thresho
         refuse_overwriting_inputs([], [scenario], folders=[out, runs_dir])
         result = run_srm(scenario, positions=_positions(positions), k_min=k_min, k_max=k_max, tolerance=tolerance,
                          velocity_threshold=velocity_threshold * 1e-3, duration=duration,
-                         reduce_rolling=reduce_rolling, workers=workers,
+                         reduce_rolling=reduce_rolling, reduce_normal=reduce_normal, workers=workers,
                          scheduler=scheduler, runs_dir=runs_dir, on_run=on_run)
         if out is not None:
             write_report(result, out)

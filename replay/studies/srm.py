@@ -3,7 +3,9 @@
 The tangential bond strength and tan(friction angle) are divided by k (the normal bond strength
 is kept), and the rolling-friction coefficient too when the scenario says so
 (:attr:`sim.scenario.Scenario.strength_reduction_rolling`: rolling resistance standing in for
-grain shape and interlocking is part of the friction angle); the slope's safety factor is the
+grain shape and interlocking is part of the friction angle), and so is the normal bond strength
+(:attr:`~sim.scenario.Scenario.strength_reduction_normal`: every strength of the bond, as
+strength-reduction studies of bonded DEM models usually reduce it); the slope's safety factor is the
 critical k: the largest k at which it is still stable. The paper's failure criterion: "the
 velocity time histories [of E] ... do not return to zero at the end of the loading period, but
 remain a fixed state". Here: the slope failed at k when probe E (its followed grains: a fixed
@@ -127,7 +129,8 @@ def failure_measures(result: ReplayResult, window: float) -> dict[str, float]:
             "kinetic_energy_j": ke}
 
 
-#: what k divides in every scenario (eqs. 13-14); the rolling friction is added when asked
+#: what k divides in every scenario (eqs. 13-14); the rolling friction and the bonds' normal
+#: strength are added when asked
 ALWAYS_REDUCED = ("bond shear strength", "tan(friction)")
 
 
@@ -185,7 +188,7 @@ def _diff(a, b):
 def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", "B", "C"),
         k_min: float = 1.0, k_max: float = 1.5, tolerance: float = 0.005,
         velocity_threshold: float = REST_SPEED, window: float = REST_WINDOW, duration: float | None = None,
-        reduce_rolling: bool | None = None, workers: int | None = None, scheduler: str | None = None,
+        reduce_rolling: bool | None = None, reduce_normal: bool | None = None, workers: int | None = None, scheduler: str | None = None,
         runs_dir=None, cache_dir=None, on_run: Callable[[RunOutcome], None] | None = None) -> SrmResult:
     """Find the critical strength-reduction factor for each position by bisection.
 
@@ -195,6 +198,8 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
         (mean speed below ``velocity_threshold`` in every frame) over the last ``window`` s
     reduce_rolling : whether k also divides the rolling-friction coefficient (default: the
         scenario's ``strength_reduction_rolling``)
+    reduce_normal : whether k also divides the bonds' normal strength (default: the scenario's
+        ``strength_reduction_normal``)
     duration : s; simulated time of each run (default the scenario's). Longer runs give
         debris of a slid crest time to come to rest after the plate stops, so that what is
         still moving at the end is the slope, not rolling grains (docs/validation.md)
@@ -207,6 +212,8 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
     base = base.with_overrides(duration=duration)
     if reduce_rolling is not None:
         base = replace(base, strength_reduction_rolling=bool(reduce_rolling))
+    if reduce_normal is not None:
+        base = replace(base, strength_reduction_normal=bool(reduce_normal))
     if not velocity_threshold > 0:
         raise ValueError(f"velocity_threshold must be > 0 m/s, got {velocity_threshold!r}")
     if not window > 0:
@@ -236,7 +243,8 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
                 rows.append({"position": p, "k": k, "failed": failed, **m,
                              "e_settle_time_s": e.return_to_rest(speed=velocity_threshold, window=window),
                              **result.run_summary.to_dict()})
-    reduces = ALWAYS_REDUCED + (("rolling friction",) if base.strength_reduction_rolling else ())
+    reduces = ALWAYS_REDUCED + (("rolling friction",) if base.strength_reduction_rolling else ()) + (
+        ("bond normal strength",) if base.strength_reduction_normal else ())
     return SrmResult(positions=searches, rows=rows, velocity_threshold=velocity_threshold, window=window,
                      reduces=reduces, e_speed=e_speed)
 
