@@ -828,3 +828,27 @@ def test_frame_at_moving_forward_continues_from_the_frame_it_holds(tmp_path):
         # frame 40: a first try (it follows 39), the key frame 32 and 33..39, itself again;
         # then one decode each
         assert len(decoded) == 1 + 8 + 1 + 9
+
+
+def test_zstd_chunks_decompress_right_in_turn_and_after_a_corrupt_one():
+    """The decompressor is kept between chunks (per thread): each chunk still gives its own
+    bytes, also after a chunk that failed, and in another thread."""
+    import threading
+
+    import zstandard
+
+    from sim.log.parser import decompress
+
+    payloads = [bytes(range(256)) * 40, b"slope" * 999, b""]
+    packed = [zstandard.compress(p) for p in payloads]
+    for p, z in zip(payloads, packed):
+        assert bytes(decompress("zstd", memoryview(z), len(p), "t")) == p
+    with pytest.raises(LogFormatError, match="corrupt zstd chunk"):
+        decompress("zstd", memoryview(packed[0][:-9] + b"\x00" * 9), len(payloads[0]), "t")
+    assert bytes(decompress("zstd", memoryview(packed[1]), len(payloads[1]), "t")) == payloads[1]
+    other = []
+    thread = threading.Thread(target=lambda: other.append(bytes(decompress("zstd", memoryview(packed[0]),
+                                                                           len(payloads[0]), "t"))))
+    thread.start()
+    thread.join()
+    assert other == [payloads[0]]

@@ -160,3 +160,60 @@ def test_a_new_writer_truncating_the_file_is_reported(tmp_path):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", LogTruncatedWarning)
             list(follower)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="inotify is Linux's")
+def test_growth_waiter_is_woken_by_a_write_and_times_out_without_one(tmp_path):
+    from sim.log.readers import GrowthWaiter
+
+    path = tmp_path / "grows"
+    path.write_bytes(b"")
+    waiter = GrowthWaiter(path)
+    try:
+        assert waiter.watching
+        assert waiter.wait(0.001) is False  # nothing written: the timeout
+        with open(path, "ab") as f:
+            f.write(b"x")
+        assert waiter.wait(3600) is True  # returned on the write (an hour's timeout otherwise)
+        assert waiter.wait(0.001) is False  # that write's events were taken
+    finally:
+        waiter.close()
+    assert not waiter.watching
+
+
+def test_growth_waiter_without_inotify_sleeps_its_timeout(tmp_path, monkeypatch):
+    from sim.log import readers
+
+    def no_libc(*args, **kwargs):
+        raise OSError("no libc here")
+
+    monkeypatch.setattr(readers.ctypes, "CDLL", no_libc)
+    path = tmp_path / "grows"
+    path.write_bytes(b"")
+    waiter = readers.GrowthWaiter(path)
+    assert not waiter.watching
+    with open(path, "ab") as f:
+        f.write(b"x")
+    assert waiter.wait(0.001) is False
+    waiter.close()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="inotify is Linux's")
+def test_follower_with_an_hour_long_poll_gets_every_record_as_written(tmp_path):
+    """The writer's writes wake the follower: with a poll interval of an hour it still takes
+    every record of a writer in another thread, in order, and stops at the end marker (the
+    join's timeout only bounds a hung test)."""
+    path = tmp_path / "live.mcap"
+    records = make_records(5, seed=7)
+    writer = LogWriter(path, SCENARIO, CODE_VERSION)  # the file exists and is locked first
+    got = []
+    follower = follow_log(path, poll_interval=3600.0)
+    reading = threading.Thread(target=lambda: got.extend(follower))
+    reading.start()
+    for record in records:
+        writer.write_record(record)
+    writer.finish(RunEnd(t=1.0, frames=5, status="finished"))
+    reading.join(timeout=120)
+    assert not reading.is_alive()
+    assert_records_equal(got[:-1], records)
+    assert isinstance(got[-1], RunEnd) and follower.finished
