@@ -13,7 +13,8 @@ process; this script stamps each line as it reads it. The latency of a frame is 
 flush to the monitor's line with region II's metrics for it (the monitor computes the
 watched region first and prints an alarm right after that line, before the other regions,
 so this is the latency an alarm on that frame would have); the actual alarm's own latency
-is reported too.
+is reported too. ``--live-log LOG`` publishes the frames of a log the simulator wrote, byte for
+byte, at the same pace instead (real forces and contact changes).
 
 networkx is timed doing the same work (one breadth-first search per node, distances binned,
 clustering) on the same frames in the same run; the speed-up is the ratio of the median
@@ -28,7 +29,7 @@ exact one is still feasible (4x and 16x: every node searched by the same kernel,
 tests check against igraph; 64x with ``--exact-64``, minutes), with the coverage of its stated
 error over the seeds. The paper-size exact path (graph_metrics) is timed at 4x for comparison.
 
-Usage: ``python benchmarks/bench_monitor.py [--json] [--frames N] [--live-frames N] [--pace S]
+Usage: ``python benchmarks/bench_monitor.py [--json] [--frames N] [--live-frames N] [--pace S] [--live-log LOG]
 [--scale [--factors 4,16,64] [--seeds N] [--sources K] [--exact-64]]``
 """
 
@@ -208,6 +209,8 @@ from monitor import online, sinks
 variant, path = sys.argv[1], sys.argv[2]
 if variant in ("poll_2ms", "as_before"):
     readers.follow_log.__defaults__ = (0.002, None, None)
+if variant in ("poll_only", "poll_2ms", "as_before"):  # no inotify: writes do not wake the follower
+    readers.ctypes = type("NoLibc", (), {})
 class Untouched:  # the collector left as it is
     def __init__(self): pass
     def frame_done(self): pass
@@ -245,10 +248,32 @@ print(json.dumps({"gc_pauses": len(gc_ms), "gc_pause_ms_max": max(gc_ms, default
                   "written": written}),
       file=sys.stderr, flush=True)
 """
-LATENCY_VARIANTS = ("now", "poll_2ms", "gc_on", "no_warm_up", "as_before")
+#: A writer process publishing a log the simulator wrote (``--live-log``) at a fixed pace, byte
+#: for byte (real frames: real forces and contact changes, which decode differently from the
+#: synthetic ones); prints ``index wall_time`` per flushed frame on stderr, as monitor.synthetic.
+_REPLAY_WRITER = """
+import sys, time
+from sim.log import LogWriter, open_log
+from sim.log.format import FRAME_TOPIC
+source, path, pace = sys.argv[1], sys.argv[2], float(sys.argv[3])
+with open_log(source) as log, LogWriter(path, log.scenario, log.code_version) as writer:
+    frames = 0
+    for message in log.raw_messages():
+        is_frame = message.topic == FRAME_TOPIC
+        if is_frame:
+            time.sleep(pace)
+        writer.write_raw(message)
+        if is_frame:  # the simulator numbers its frames 0, 1, ...
+            print(frames, f"{time.time():.6f}", file=sys.stderr, flush=True)
+            frames += 1
+    writer.finish(log.run_end)
+"""
+LATENCY_VARIANTS = ("now", "poll_only", "poll_2ms", "gc_on", "no_warm_up", "as_before")
 
 
-def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
+def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log: str | None = None) -> dict:
+    """Flush -> line latencies of a live monitor (see the module docstring); ``live_log``: publish
+    that log's frames instead of the synthetic crack run (``frames`` and ``crack`` unused)."""
     root = Path(__file__).resolve().parents[1]
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "live.mcap"
@@ -257,8 +282,9 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=root, env=env)
         while mon.stderr.readline().strip() not in ("ready", ""):  # imported, warmed up, about to
             pass  # wait for the file (a warning line before it once started the writer too early)
-        writer = subprocess.Popen([sys.executable, "-m", "monitor.synthetic", str(path), str(pace), str(frames),
-                                   str(crack)], stderr=subprocess.PIPE, text=True, cwd=root, env=env)
+        publish = (["-c", _REPLAY_WRITER, str(Path(live_log).resolve()), str(path), str(pace)] if live_log
+                   else ["-m", "monitor.synthetic", str(path), str(pace), str(frames), str(crack)])
+        writer = subprocess.Popen([sys.executable, *publish], stderr=subprocess.PIPE, text=True, cwd=root, env=env)
         line_at: dict[int, float] = {}
         alarm_frame = alarm_at = None
         for line in mon.stdout:
@@ -306,6 +332,7 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
         "alarm_latency_this_alarm_ms": (float((alarm_at - flushed[alarm_frame]) * 1e3)
                                         if alarm_frame is not None else None),
         "live_frames": int(len(lat)),
+        "live_log": live_log,
         "live_pace_s": pace,
     }
 
@@ -372,6 +399,8 @@ def main() -> None:
     ap.add_argument("--exact-64", action="store_true", help="also the exact value at 64x (minutes)")
     ap.add_argument("--threads", type=int, default=1, help="--scale: threads for the sampled searches")
     ap.add_argument("--latency-only", action="store_true", help="only the live alarm latency")
+    ap.add_argument("--live-log", default=None, help="latency: publish this simulator log's frames "
+                                                     "instead of the synthetic crack run")
     ap.add_argument("--latency-variants", nargs="?", const=",".join(LATENCY_VARIANTS), default=None,
                     help="with --latency-only: also each latency fix undone in turn, same run "
                          f"(optionally the comma-separated order; default {','.join(LATENCY_VARIANTS)})")
@@ -381,7 +410,8 @@ def main() -> None:
         for variant in (args.latency_variants.split(",") if args.latency_variants else ("now",)):
             load = os.getloadavg()[0]
             rows.append({"load_average_1min": round(load, 2),
-                         **latency(args.live_frames, args.live_frames * 2 // 3, args.pace, variant)})
+                         **latency(args.live_frames, args.live_frames * 2 // 3, args.pace, variant,
+                                   args.live_log)})
             print(json.dumps(rows[-1]), flush=True)
         return
     if args.scale:
@@ -391,7 +421,7 @@ def main() -> None:
         print(json.dumps(result) if args.json else "\n".join(json.dumps(r) for r in result["rows"]))
         return
     result = speed(args.frames, args.nx_frames)
-    result.update(latency(args.live_frames, args.live_frames * 2 // 3, args.pace))
+    result.update(latency(args.live_frames, args.live_frames * 2 // 3, args.pace, live_log=args.live_log))
     if not args.no_false_alarms:
         result.update(false_alarms())
     result["cpu_count"] = os.cpu_count()
