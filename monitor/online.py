@@ -175,8 +175,9 @@ class Monitor:
         rkeys = keys[inside]
         members = (np.flatnonzero(mask) if self.membership.mode == "current" or state.members is None
                    else state.members)
+        # (with initial membership ``members`` is the kept array itself: no need to compare it)
         unchanged = (state.keys is not None and np.array_equal(rkeys, state.keys)
-                     and np.array_equal(members, state.members))
+                     and (members is state.members or np.array_equal(members, state.members)))
         if not unchanged:
             local = np.full(mask.shape[0], -1, dtype=np.int64)
             local[members] = np.arange(len(members))

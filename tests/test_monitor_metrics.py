@@ -6,7 +6,7 @@ import igraph as ig
 import numpy as np
 import pytest
 
-from monitor.metrics import graph_metrics, networkx_metrics
+from monitor.metrics import NetworkMetrics, graph_metrics, networkx_metrics
 from monitor.network import make_edge_rule
 from monitor.regions import default_regions
 from monitor.synthetic import hex_pile_frame
@@ -134,3 +134,16 @@ def test_a_whole_paper_pile_over_several_batches_equals_igraph():
     sizes = np.bincount(membership)
     pooled, _ = M._histograms(g.vcount(), np.array(g.get_edgelist()), membership, sizes, int(np.argmax(sizes)))
     assert pooled[1:].tolist() == _igraph_histogram(g)
+
+
+def test_metrics_to_dict_is_every_field_in_order_as_asdict_gives_it():
+    from dataclasses import asdict
+
+    m = NetworkMetrics(nodes=5, edges=4, avg_degree=1.6, clustering=0.0, avg_shortest_path=2.0,
+                       components=1, largest_component_share=1.0,
+                       largest_component_avg_shortest_path=2.0, efficiency=float("nan"))
+    d = m.to_dict()
+    assert list(d) == list(asdict(m)) == list(NetworkMetrics.__dataclass_fields__)
+    assert {k: v for k, v in d.items() if k != "efficiency"} == {k: v for k, v in asdict(m).items()
+                                                                 if k != "efficiency"}
+    assert math.isnan(d["efficiency"])

@@ -467,10 +467,15 @@ def encode_frame(frame: Frame, version: int = 3, compression: str | None = None,
     return _ipc(arrays, schema, None if compression == "none" else compression)
 
 
+#: the offsets' width of each list type, by Arrow type id
+_LIST_WIDTHS = {pa.list_(pa.int8()).id: np.int32, pa.large_list(pa.int8()).id: np.int64}
+
+
 def _column_numpy(column: pa.Array) -> np.ndarray:
-    if pa.types.is_list(column.type) or pa.types.is_large_list(column.type):
+    kind = column.type.id  # (each .type makes a new Python object)
+    if kind in _LIST_WIDTHS:
         # the values of the (one) row; reading the offsets ourselves is 5x cheaper than flatten()
-        width = np.int32 if pa.types.is_list(column.type) else np.int64
+        width = _LIST_WIDTHS[kind]
         offsets = np.frombuffer(column.buffers()[1], width)
         start, stop = int(offsets[column.offset]), int(offsets[column.offset + len(column)])
         column = column.values.slice(start, stop - start)
@@ -557,14 +562,15 @@ def decode_frame(data: bytes | memoryview, where: str, previous: Frame | None = 
         batch = pa.ipc.open_stream(pa.py_buffer(_aligned(data))).read_next_batch()
         if batch.num_rows != 1:
             raise LogFormatError(f"{where}: frame message has {batch.num_rows} rows, expected 1")
-        names = batch.schema.names
-        v2 = (batch.schema.metadata or {}).get(_FRAME_META) in (b"2", b"3")  # same columns
+        schema = batch.schema
+        names, meta = schema.names, schema.metadata or {}  # (each .metadata builds a new dict)
+        v2 = meta.get(_FRAME_META) in (b"2", b"3")  # same columns
         need = ("index", "t", *_V2_FLOATS, "c_di", "c_dj", "c_bonded") if v2 else ("index", "t", *_P_COLS, *_C_COLS)
         missing = [n for n in need if n not in names]
         if missing:
             raise LogFormatError(f"{where}: frame message lacks column(s) {', '.join(missing)}")
-        columns = {n: batch.column(k) for k, n in enumerate(names)}
-        ref = (batch.schema.metadata or {}).get(_DELTA_META)
+        columns = dict(zip(names, batch.columns))
+        ref = meta.get(_DELTA_META)
         if ref is not None:
             try:
                 ref = int(ref)
@@ -573,7 +579,7 @@ def decode_frame(data: bytes | memoryview, where: str, previous: Frame | None = 
             if previous is None or previous.index != ref:
                 raise MissingReference(where, int(columns["index"][0].as_py()), ref)
         if v2:
-            merge = (batch.schema.metadata or {}).get(_MERGE_META) == b"merge" and ref is not None
+            merge = meta.get(_MERGE_META) == b"merge" and ref is not None
             particles, contacts = _decode_v2(columns, where, previous if ref is not None else None, merge)
         else:
             particles = {field: _column_numpy(columns[n]) for n, (field, _) in _P_COLS.items()}
