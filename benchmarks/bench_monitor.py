@@ -8,9 +8,11 @@ nothing is served from the unchanged-region cache: these are from-scratch costs.
 includes the edge extraction from the frame arrays (the default ``persistent`` rule).
 
 Latency: a writer process publishes a crack log at a fixed pace through ``sim.log`` and
-stamps each frame's flush time; ``slopewatch monitor --follow --json`` runs as a second
-process; this script stamps each line as it reads it. The latency of a frame is from its
-flush to the monitor's line with region II's metrics for it (the monitor computes the
+stamps when each frame's flush starts writing its chunk (and when the flush returned: a
+follower can take the frame in between, and a writer that loses its core to the follower
+returns late, which flatters a latency counted from the return); ``slopewatch monitor --follow
+--json`` runs as a second process; this script stamps each line as it reads it. The latency
+of a frame is from the start of its flush to the monitor's line with region II's metrics for it (the monitor computes the
 watched region first and prints an alarm right after that line, before the other regions,
 so this is the latency an alarm on that frame would have); the actual alarm's own latency
 is reported too. ``--live-log LOG`` publishes the frames of a log the simulator wrote, byte for
@@ -209,8 +211,6 @@ from monitor import online, sinks
 variant, path = sys.argv[1], sys.argv[2]
 if variant in ("poll_2ms", "as_before"):
     readers.follow_log.__defaults__ = (0.002, None, None)
-if variant in ("poll_only", "poll_2ms", "as_before"):  # no inotify: writes do not wake the follower
-    readers.ctypes = type("NoLibc", (), {})
 class Untouched:  # the collector left as it is
     def __init__(self): pass
     def frame_done(self): pass
@@ -248,27 +248,58 @@ print(json.dumps({"gc_pauses": len(gc_ms), "gc_pause_ms_max": max(gc_ms, default
                   "written": written}),
       file=sys.stderr, flush=True)
 """
-#: A writer process publishing a log the simulator wrote (``--live-log``) at a fixed pace, byte
-#: for byte (real frames: real forces and contact changes, which decode differently from the
-#: synthetic ones); prints ``index wall_time`` per flushed frame on stderr, as monitor.synthetic.
-_REPLAY_WRITER = """
+#: The writer process: the synthetic crack run (``crack PATH PACE FRAMES CRACK_FRAME``) or a log
+#: the simulator wrote, byte for byte (``replay SOURCE PATH PACE``: real forces and contact
+#: changes, which decode differently), one frame per PACE wall seconds. Per frame it prints
+#: ``index start end`` on stderr (wall clock): ``start`` just before the frame's chunk is
+#: written (after encoding), ``end`` when the flush has returned. A follower can take the frame
+#: before ``end`` (and the writer may wait for a core meanwhile: a follower woken by inotify on
+#: each write took the writer's core for 2.3 ms a frame, measured), so the latency is measured
+#: from ``start``, the moment the frame begins to reach the file.
+_WRITER = """
 import sys, time
-from sim.log import LogWriter, open_log
+from sim.log import LogWriter, open_log, writer as W
 from sim.log.format import FRAME_TOPIC
-source, path, pace = sys.argv[1], sys.argv[2], float(sys.argv[3])
-with open_log(source) as log, LogWriter(path, log.scenario, log.code_version) as writer:
-    frames = 0
-    for message in log.raw_messages():
-        is_frame = message.topic == FRAME_TOPIC
-        if is_frame:
-            time.sleep(pace)
-        writer.write_raw(message)
-        if is_frame:  # the simulator numbers its frames 0, 1, ...
-            print(frames, f"{time.time():.6f}", file=sys.stderr, flush=True)
-            frames += 1
-    writer.finish(log.run_end)
+started = []
+write = W._CountingStream.write
+def stamped(self, data):
+    if started == [None]:  # the first write of a frame's flush: its chunk
+        started[0] = time.time()
+    return write(self, data)
+W._CountingStream.write = stamped
+def note(index):
+    print(index, f"{started[0]:.6f}", f"{time.time():.6f}", file=sys.stderr, flush=True)
+if sys.argv[1] == "crack":
+    from monitor.synthetic import crack_run
+    from sim.frame import Frame
+    from sim.scenario import load_scenario
+    path, pace, frames, crack = sys.argv[2], float(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+    scenario = load_scenario("paper")
+    with LogWriter(path, scenario.to_dict(), "synthetic") as writer:
+        for record in crack_run(scenario, frames=frames, crack_frame=crack):
+            is_frame = isinstance(record, Frame)
+            if is_frame:
+                time.sleep(pace)
+                started[:] = [None]
+            writer.write_record(record)
+            if is_frame:
+                note(record.index)
+else:
+    source, path, pace = sys.argv[2], sys.argv[3], float(sys.argv[4])
+    with open_log(source) as log, LogWriter(path, log.scenario, log.code_version) as writer:
+        frames = 0
+        for message in log.raw_messages():
+            is_frame = message.topic == FRAME_TOPIC
+            if is_frame:
+                time.sleep(pace)
+                started[:] = [None]
+            writer.write_raw(message)
+            if is_frame:  # the simulator numbers its frames 0, 1, ...
+                note(frames)
+                frames += 1
+        writer.finish(log.run_end)
 """
-LATENCY_VARIANTS = ("now", "poll_only", "poll_2ms", "gc_on", "no_warm_up", "as_before")
+LATENCY_VARIANTS = ("now", "poll_2ms", "gc_on", "no_warm_up", "as_before")
 
 
 def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log: str | None = None) -> dict:
@@ -282,9 +313,10 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=root, env=env)
         while mon.stderr.readline().strip() not in ("ready", ""):  # imported, warmed up, about to
             pass  # wait for the file (a warning line before it once started the writer too early)
-        publish = (["-c", _REPLAY_WRITER, str(Path(live_log).resolve()), str(path), str(pace)] if live_log
-                   else ["-m", "monitor.synthetic", str(path), str(pace), str(frames), str(crack)])
-        writer = subprocess.Popen([sys.executable, *publish], stderr=subprocess.PIPE, text=True, cwd=root, env=env)
+        publish = (["replay", str(Path(live_log).resolve()), str(path), str(pace)] if live_log
+                   else ["crack", str(path), str(pace), str(frames), str(crack)])
+        writer = subprocess.Popen([sys.executable, "-c", _WRITER, *publish], stderr=subprocess.PIPE, text=True,
+                                  cwd=root, env=env)
         line_at: dict[int, float] = {}
         alarm_frame = alarm_at = None
         for line in mon.stdout:
@@ -299,10 +331,10 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log
                 print(f"monitor reported lag: {event}", file=sys.stderr)
         mon.wait(timeout=60)
         inside = json.loads(mon.stderr.read().strip().splitlines()[-1])
-        flushed = {}
+        flushed, returned = {}, {}  # frame -> wall time its chunk's write began / its flush returned
         for line in writer.stderr:
-            k, w = line.split()
-            flushed[int(k)] = float(w)
+            k, w, r = line.split()
+            flushed[int(k)], returned[int(k)] = float(w), float(r)
         writer.wait(timeout=60)
     lat = np.array([(line_at[k] - flushed[k]) * 1e3 for k in sorted(flushed) if k in line_at])
     work = np.array(inside["work_to_line_ms"])
@@ -314,10 +346,18 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log
     # reading the monitor's output adds in its own way
     printed = np.array([(inside["written"][str(k)] - flushed[k]) * 1e3 for k in sorted(flushed)
                         if str(k) in inside["written"]])
+    # the same from the flush's return (as this benchmark measured it before), for comparison
+    after_return = np.array([(inside["written"][str(k)] - returned[k]) * 1e3 for k in sorted(returned)
+                             if str(k) in inside["written"]])
+    flush_ms = np.array([(returned[k] - flushed[k]) * 1e3 for k in sorted(flushed)])
     return {
         "printed_latency_median_ms": float(np.median(printed)),
         "printed_latency_p99_ms": float(np.percentile(printed, 99)),
         "printed_latency_max_ms": float(printed.max()),
+        "printed_after_flush_returned_median_ms": float(np.median(after_return)),
+        "printed_after_flush_returned_p99_ms": float(np.percentile(after_return, 99)),
+        "printed_after_flush_returned_max_ms": float(after_return.max()),
+        "writer_flush_ms_median": float(np.median(flush_ms)), "writer_flush_ms_p99": float(np.percentile(flush_ms, 99)),
         "fetch_ms_median": float(np.median(fetch)), "fetch_ms_p99": float(np.percentile(fetch, 99)),
         "fetch_ms_max": float(fetch.max()),
         "variant": variant,

@@ -33,12 +33,10 @@ Examples
 
 from __future__ import annotations
 
-import ctypes
 import fcntl
 import itertools
 import json
 import os
-import select
 import time
 import warnings
 from pathlib import Path
@@ -227,63 +225,6 @@ class SequentialReader(ReaderBase):
         self._iter.close()
 
 
-class GrowthWaiter:
-    """Waits until a file is written to, or ``timeout`` seconds at most.
-
-    On Linux an inotify watch (``IN_MODIFY``) wakes the waiter as soon as a writer's
-    ``write()`` has returned, so a follower takes a record within the wake-up of a process
-    (tens of us) instead of waiting out the rest of a poll interval (0.3 ms on average with
-    0.5 ms polls, measured; and a look that fell inside a large ``write()`` saw the record cut,
-    as the file grows page by page, and waited a whole interval more). Where inotify is
-    missing (another OS, no watches left) :meth:`wait` sleeps the timeout; where its events
-    never come (a file written from another machine) the timeout still bounds the wait.
-
-    Parameters
-    ----------
-    path : path of an existing file
-    """
-
-    IN_MODIFY = 0x00000002
-
-    def __init__(self, path: str | os.PathLike):
-        #: whether writes wake the waiter (False: it sleeps its timeouts out)
-        self.watching = False
-        self._fd = -1
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            fd = libc.inotify_init1(os.O_NONBLOCK | os.O_CLOEXEC)
-        except (OSError, AttributeError):  # not Linux
-            return
-        if fd < 0:
-            return
-        if libc.inotify_add_watch(fd, os.fsencode(path), self.IN_MODIFY) < 0:
-            os.close(fd)
-            return
-        self._fd, self.watching = fd, True
-
-    def wait(self, timeout: float) -> bool:
-        """Return once the file was written to since the last call (True) or after ``timeout``
-        s (False). A write between the caller's last look and this call returns at once: its
-        event is already queued."""
-        if not self.watching:
-            time.sleep(timeout)
-            return False
-        ready, _, _ = select.select([self._fd], [], [], timeout)
-        if not ready:
-            return False
-        try:
-            while os.read(self._fd, 4096):  # drain: the events only say "written"
-                pass
-        except BlockingIOError:
-            pass
-        return True
-
-    def close(self) -> None:
-        if self._fd >= 0:
-            os.close(self._fd)
-            self._fd, self.watching = -1, False
-
-
 class LogFollower(SequentialReader):
     """The records of a log still being written (see :func:`follow_log`)."""
 
@@ -323,7 +264,6 @@ class LogFollower(SequentialReader):
 
     def _pieces(self) -> Iterator[bytes]:
         fd = self._open()
-        waiter = GrowthWaiter(self.path)
         opened = last_growth = time.monotonic()
         read_to = 0  # bytes read from the file so far
         try:
@@ -341,7 +281,7 @@ class LogFollower(SequentialReader):
                 now = time.monotonic()
                 if not self._writer_alive(fd):
                     if size == 0 and (self.wait_timeout is None or now - opened < self.wait_timeout):
-                        waiter.wait(self.poll_interval)  # created but not locked yet: wait
+                        time.sleep(self.poll_interval)  # created but not locked yet: wait
                         continue
                     if os.fstat(fd).st_size > read_to:
                         continue  # the writer's last bytes landed after our fstat
@@ -354,9 +294,8 @@ class LogFollower(SequentialReader):
                     self._stopped = "stalled"
                     return
                 idle = now - last_growth > FOLLOW_IDLE_AFTER
-                waiter.wait(max(self.poll_interval, FOLLOW_IDLE_POLL) if idle else self.poll_interval)
+                time.sleep(max(self.poll_interval, FOLLOW_IDLE_POLL) if idle else self.poll_interval)
         finally:
-            waiter.close()
             os.close(fd)
 
     def _after_piece(self) -> None:
@@ -373,10 +312,8 @@ class LogFollower(SequentialReader):
         warnings.warn(LogTruncatedWarning(message), stacklevel=4)
 
 
-#: the longest a follower waits between looks at a file that has not grown, s. Where the
-#: file's writes wake it (:class:`GrowthWaiter`) this bounds only the look for a writer that
-#: died; elsewhere 0.5 ms adds at most that (a quarter on average) to a record's latency, for a
-#: few 10-us system calls per look
+#: how long a follower sleeps between looks at a file that has not grown, s: 0.5 ms adds at most
+#: that (a quarter on average) to a record's latency, for a few 10-us system calls per look
 FOLLOW_POLL = 0.0005
 #: after this long without growth (the simulator packing, say) the follower looks every 2 ms
 FOLLOW_IDLE_AFTER, FOLLOW_IDLE_POLL = 1.0, 0.002
@@ -390,9 +327,8 @@ def follow_log(path: str | os.PathLike, poll_interval: float = FOLLOW_POLL,
     ----------
     path : path of the log
     poll_interval : float, s
-        The longest wait between looks at the file when no new bytes have come (after
-        :data:`FOLLOW_IDLE_AFTER` s without any, at least :data:`FOLLOW_IDLE_POLL`); where the
-        writer's writes wake the follower (:class:`GrowthWaiter`, Linux) it looks at once.
+        Sleep between looks at the file when no new bytes have come (after
+        :data:`FOLLOW_IDLE_AFTER` s without any, at least :data:`FOLLOW_IDLE_POLL`).
     stall_timeout : float, s, optional
         Give up (with :class:`LogTruncatedWarning`) when the file has not grown for this long,
         even though its writer still holds the lock.
