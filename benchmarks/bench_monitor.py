@@ -16,7 +16,10 @@ of a frame is from the start of its flush to the monitor's line with region II's
 watched region first and prints an alarm right after that line, before the other regions,
 so this is the latency an alarm on that frame would have); the actual alarm's own latency
 is reported too. ``--live-log LOG`` publishes the frames of a log the simulator wrote, byte for
-byte, at the same pace instead (real forces and contact changes).
+byte, at the same pace instead (real forces and contact changes). Where the time goes: the
+fetch (flush started -> record handed to the monitor) split into the poll's wait with the read,
+the unpacking (decompression, CRC, records) and the frame's decoding; then the monitor's work
+to region II's line; and the collector's pauses.
 
 networkx is timed doing the same work (one breadth-first search per node, distances binned,
 clustering) on the same frames in the same run; the speed-up is the ratio of the median
@@ -236,6 +239,20 @@ def events(self, record):
         handed[record.index] = time.time()  # the writer's clock: flush -> handed over
     yield from real_events(self, record)
 online.Monitor._events = events
+# inside the fetch: when a frame's chunk was in hand (read from the file, about to be
+# decompressed) and when its frame's decoding began and ended (wall clock, as the writer's)
+from sim.log import parser
+unpacking, decoding = [None], {}
+real_decompress, real_decode_frame = parser.decompress, parser.decode_frame
+def decompress(*args):
+    unpacking[0] = time.time()
+    return real_decompress(*args)
+def decode_frame(*args):
+    begun = time.time()
+    frame = real_decode_frame(*args)
+    decoding[frame.index] = (unpacking[0], begun, time.time())
+    return frame
+parser.decompress, parser.decode_frame = decompress, decode_frame
 print("ready", file=sys.stderr, flush=True)
 reader, scenario = open_records(path, follow=True)
 with reader:
@@ -245,7 +262,7 @@ starts = {k: t for kind, k, t in marks if kind == "start"}
 work = [1e3 * (t - starts[k]) for kind, k, t in marks if kind == "line" and k in starts]
 print(json.dumps({"gc_pauses": len(gc_ms), "gc_pause_ms_max": max(gc_ms, default=0.0),
                   "gc_pause_ms_total": sum(gc_ms), "work_to_line_ms": work, "handed": handed,
-                  "written": written}),
+                  "written": written, "decoding": decoding}),
       file=sys.stderr, flush=True)
 """
 #: The writer process: the synthetic crack run (``crack PATH PACE FRAMES CRACK_FRAME``) or a log
@@ -346,6 +363,10 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log
     # reading the monitor's output adds in its own way
     printed = np.array([(inside["written"][str(k)] - flushed[k]) * 1e3 for k in sorted(flushed)
                         if str(k) in inside["written"]])
+    # the fetch in three: flush started -> chunk in hand (the poll's wait and the read), -> the
+    # frame's decoding begins (decompression, CRC, records), -> decoded
+    stages = np.array([[(inside["decoding"][str(k)][j] - (flushed[k] if j == 0 else inside["decoding"][str(k)][j - 1]))
+                        * 1e3 for j in range(3)] for k in sorted(flushed) if str(k) in inside["decoding"]])
     # the same from the flush's return (as this benchmark measured it before), for comparison
     after_return = np.array([(inside["written"][str(k)] - returned[k]) * 1e3 for k in sorted(returned)
                              if str(k) in inside["written"]])
@@ -360,6 +381,8 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log
         "writer_flush_ms_median": float(np.median(flush_ms)), "writer_flush_ms_p99": float(np.percentile(flush_ms, 99)),
         "fetch_ms_median": float(np.median(fetch)), "fetch_ms_p99": float(np.percentile(fetch, 99)),
         "fetch_ms_max": float(fetch.max()),
+        **{f"{name}_ms_{q}": float(np.percentile(stages[:, j], p)) for j, name in
+           enumerate(("wait_read", "unpack", "decode")) for q, p in (("median", 50), ("p99", 99))},
         "variant": variant,
         # inside the monitor: record handed over -> region II's line written (decode excluded)
         "work_to_line_ms_median": float(np.median(work)), "work_to_line_ms_p99": float(np.percentile(work, 99)),
