@@ -46,6 +46,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -334,6 +335,14 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log
                    else ["crack", str(path), str(pace), str(frames), str(crack)])
         writer = subprocess.Popen([sys.executable, "-c", _WRITER, *publish], stderr=subprocess.PIPE, text=True,
                                   cwd=root, env=env)
+
+        def stop_monitor_if_writer_fails() -> None:
+            # a writer that dies before its end marker (or before making the file) would leave
+            # the monitor following for ever
+            if writer.wait() != 0:
+                mon.kill()
+
+        threading.Thread(target=stop_monitor_if_writer_fails, daemon=True).start()
         line_at: dict[int, float] = {}
         alarm_frame = alarm_at = None
         for line in mon.stdout:
@@ -347,6 +356,8 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log
             elif event["type"] == "lag":
                 print(f"monitor reported lag: {event}", file=sys.stderr)
         mon.wait(timeout=60)
+        if writer.wait(timeout=60) != 0:
+            raise RuntimeError(f"the writer process failed:\n{writer.stderr.read()}")
         inside = json.loads(mon.stderr.read().strip().splitlines()[-1])
         flushed, returned = {}, {}  # frame -> wall time its chunk's write began / its flush returned
         for line in writer.stderr:
