@@ -288,20 +288,15 @@ W._CountingStream.write = stamped
 def note(index):
     print(index, f"{started[0]:.6f}", f"{time.time():.6f}", file=sys.stderr, flush=True)
 if sys.argv[1] == "crack":
-    from monitor.synthetic import crack_run
-    from sim.frame import Frame
+    from monitor.synthetic import write_crack_log
     from sim.scenario import load_scenario
-    path, pace, frames, crack = sys.argv[2], float(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
-    scenario = load_scenario("paper")
-    with LogWriter(path, scenario.to_dict(), "synthetic") as writer:
-        for record in crack_run(scenario, frames=frames, crack_frame=crack):
-            is_frame = isinstance(record, Frame)
-            if is_frame:
-                time.sleep(pace)
-                started[:] = [None]
-            writer.write_record(record)
-            if is_frame:
-                note(record.index)
+    write_frame = W.LogWriter.write_frame
+    def stamped_frame(self, frame):
+        started[:] = [None]
+        write_frame(self, frame)
+    W.LogWriter.write_frame = stamped_frame
+    write_crack_log(sys.argv[2], load_scenario("paper"), pace=float(sys.argv[3]), frames=int(sys.argv[4]),
+                    crack_frame=int(sys.argv[5]), on_frame=lambda frame, wall: note(frame.index))
 else:
     source, path, pace = sys.argv[2], sys.argv[3], float(sys.argv[4])
     with open_log(source) as log, LogWriter(path, log.scenario, log.code_version) as writer:
