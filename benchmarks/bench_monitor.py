@@ -8,12 +8,18 @@ nothing is served from the unchanged-region cache: these are from-scratch costs.
 includes the edge extraction from the frame arrays (the default ``persistent`` rule).
 
 Latency: a writer process publishes a crack log at a fixed pace through ``sim.log`` and
-stamps each frame's flush time; ``slopewatch monitor --follow --json`` runs as a second
-process; this script stamps each line as it reads it. The latency of a frame is from its
-flush to the monitor's line with region II's metrics for it (the monitor computes the
+stamps when each frame's flush starts writing its chunk (and when the flush returned: a
+follower can take the frame in between, and a writer that loses its core to the follower
+returns late, which flatters a latency counted from the return); ``slopewatch monitor --follow
+--json`` runs as a second process; this script stamps each line as it reads it. The latency
+of a frame is from the start of its flush to the monitor's line with region II's metrics for it (the monitor computes the
 watched region first and prints an alarm right after that line, before the other regions,
 so this is the latency an alarm on that frame would have); the actual alarm's own latency
-is reported too.
+is reported too. ``--live-log LOG`` publishes the frames of a log the simulator wrote, byte for
+byte, at the same pace instead (real forces and contact changes). Where the time goes: the
+fetch (flush started -> record handed to the monitor) split into the poll's wait with the read,
+the unpacking (decompression, CRC, records) and the frame's decoding; then the monitor's work
+to region II's line; and the collector's pauses.
 
 networkx is timed doing the same work (one breadth-first search per node, distances binned,
 clustering) on the same frames in the same run; the speed-up is the ratio of the median
@@ -28,7 +34,7 @@ exact one is still feasible (4x and 16x: every node searched by the same kernel,
 tests check against igraph; 64x with ``--exact-64``, minutes), with the coverage of its stated
 error over the seeds. The paper-size exact path (graph_metrics) is timed at 4x for comparison.
 
-Usage: ``python benchmarks/bench_monitor.py [--json] [--frames N] [--live-frames N] [--pace S]
+Usage: ``python benchmarks/bench_monitor.py [--json] [--frames N] [--live-frames N] [--pace S] [--live-log LOG]
 [--scale [--factors 4,16,64] [--seeds N] [--sources K] [--exact-64]]``
 """
 
@@ -40,6 +46,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -233,6 +240,20 @@ def events(self, record):
         handed[record.index] = time.time()  # the writer's clock: flush -> handed over
     yield from real_events(self, record)
 online.Monitor._events = events
+# inside the fetch: when a frame's chunk was in hand (read from the file, about to be
+# decompressed) and when its frame's decoding began and ended (wall clock, as the writer's)
+from sim.log import parser
+unpacking, decoding = [None], {}
+real_decompress, real_decode_frame = parser.decompress, parser.decode_frame
+def decompress(*args):
+    unpacking[0] = time.time()
+    return real_decompress(*args)
+def decode_frame(*args):
+    begun = time.time()
+    frame = real_decode_frame(*args)
+    decoding[frame.index] = (unpacking[0], begun, time.time())
+    return frame
+parser.decompress, parser.decode_frame = decompress, decode_frame
 print("ready", file=sys.stderr, flush=True)
 reader, scenario = open_records(path, follow=True)
 with reader:
@@ -242,13 +263,61 @@ starts = {k: t for kind, k, t in marks if kind == "start"}
 work = [1e3 * (t - starts[k]) for kind, k, t in marks if kind == "line" and k in starts]
 print(json.dumps({"gc_pauses": len(gc_ms), "gc_pause_ms_max": max(gc_ms, default=0.0),
                   "gc_pause_ms_total": sum(gc_ms), "work_to_line_ms": work, "handed": handed,
-                  "written": written}),
+                  "written": written, "decoding": decoding}),
       file=sys.stderr, flush=True)
+"""
+#: The writer process: the synthetic crack run (``crack PATH PACE FRAMES CRACK_FRAME``) or a log
+#: the simulator wrote, byte for byte (``replay SOURCE PATH PACE``: real forces and contact
+#: changes, which decode differently), one frame per PACE wall seconds. Per frame it prints
+#: ``index start end`` on stderr (wall clock): ``start`` just before the frame's chunk is
+#: written (after encoding), ``end`` when the flush has returned. A follower can take the frame
+#: before ``end`` (and the writer may wait for a core meanwhile: a follower woken by inotify on
+#: each write took the writer's core for 2.3 ms a frame, measured), so the latency is measured
+#: from ``start``, the moment the frame begins to reach the file.
+_WRITER = """
+import sys, time
+from sim.log import LogWriter, open_log, writer as W
+from sim.log.format import FRAME_TOPIC
+started = []
+write = W._CountingStream.write
+def stamped(self, data):
+    if started == [None]:  # the first write of a frame's flush: its chunk
+        started[0] = time.time()
+    return write(self, data)
+W._CountingStream.write = stamped
+def note(index):
+    print(index, f"{started[0]:.6f}", f"{time.time():.6f}", file=sys.stderr, flush=True)
+if sys.argv[1] == "crack":
+    from monitor.synthetic import write_crack_log
+    from sim.scenario import load_scenario
+    write_frame = W.LogWriter.write_frame
+    def stamped_frame(self, frame):
+        started[:] = [None]
+        write_frame(self, frame)
+    W.LogWriter.write_frame = stamped_frame
+    write_crack_log(sys.argv[2], load_scenario("paper"), pace=float(sys.argv[3]), frames=int(sys.argv[4]),
+                    crack_frame=int(sys.argv[5]), on_frame=lambda frame, wall: note(frame.index))
+else:
+    source, path, pace = sys.argv[2], sys.argv[3], float(sys.argv[4])
+    with open_log(source) as log, LogWriter(path, log.scenario, log.code_version) as writer:
+        frames = 0
+        for message in log.raw_messages():
+            is_frame = message.topic == FRAME_TOPIC
+            if is_frame:
+                time.sleep(pace)
+                started[:] = [None]
+            writer.write_raw(message)
+            if is_frame:  # the simulator numbers its frames 0, 1, ...
+                note(frames)
+                frames += 1
+        writer.finish(log.run_end)
 """
 LATENCY_VARIANTS = ("now", "poll_2ms", "gc_on", "no_warm_up", "as_before")
 
 
-def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
+def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log: str | None = None) -> dict:
+    """Flush -> line latencies of a live monitor (see the module docstring); ``live_log``: publish
+    that log's frames instead of the synthetic crack run (``frames`` and ``crack`` unused)."""
     root = Path(__file__).resolve().parents[1]
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "live.mcap"
@@ -257,8 +326,18 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=root, env=env)
         while mon.stderr.readline().strip() not in ("ready", ""):  # imported, warmed up, about to
             pass  # wait for the file (a warning line before it once started the writer too early)
-        writer = subprocess.Popen([sys.executable, "-m", "monitor.synthetic", str(path), str(pace), str(frames),
-                                   str(crack)], stderr=subprocess.PIPE, text=True, cwd=root, env=env)
+        publish = (["replay", str(Path(live_log).resolve()), str(path), str(pace)] if live_log
+                   else ["crack", str(path), str(pace), str(frames), str(crack)])
+        writer = subprocess.Popen([sys.executable, "-c", _WRITER, *publish], stderr=subprocess.PIPE, text=True,
+                                  cwd=root, env=env)
+
+        def stop_monitor_if_writer_fails() -> None:
+            # a writer that dies before its end marker (or before making the file) would leave
+            # the monitor following for ever
+            if writer.wait() != 0:
+                mon.kill()
+
+        threading.Thread(target=stop_monitor_if_writer_fails, daemon=True).start()
         line_at: dict[int, float] = {}
         alarm_frame = alarm_at = None
         for line in mon.stdout:
@@ -272,11 +351,13 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
             elif event["type"] == "lag":
                 print(f"monitor reported lag: {event}", file=sys.stderr)
         mon.wait(timeout=60)
+        if writer.wait(timeout=60) != 0:
+            raise RuntimeError(f"the writer process failed:\n{writer.stderr.read()}")
         inside = json.loads(mon.stderr.read().strip().splitlines()[-1])
-        flushed = {}
+        flushed, returned = {}, {}  # frame -> wall time its chunk's write began / its flush returned
         for line in writer.stderr:
-            k, w = line.split()
-            flushed[int(k)] = float(w)
+            k, w, r = line.split()
+            flushed[int(k)], returned[int(k)] = float(w), float(r)
         writer.wait(timeout=60)
     lat = np.array([(line_at[k] - flushed[k]) * 1e3 for k in sorted(flushed) if k in line_at])
     work = np.array(inside["work_to_line_ms"])
@@ -288,12 +369,26 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
     # reading the monitor's output adds in its own way
     printed = np.array([(inside["written"][str(k)] - flushed[k]) * 1e3 for k in sorted(flushed)
                         if str(k) in inside["written"]])
+    # the fetch in three: flush started -> chunk in hand (the poll's wait and the read), -> the
+    # frame's decoding begins (decompression, CRC, records), -> decoded
+    stages = np.array([[(inside["decoding"][str(k)][j] - (flushed[k] if j == 0 else inside["decoding"][str(k)][j - 1]))
+                        * 1e3 for j in range(3)] for k in sorted(flushed) if str(k) in inside["decoding"]])
+    # the same from the flush's return (as this benchmark measured it before), for comparison
+    after_return = np.array([(inside["written"][str(k)] - returned[k]) * 1e3 for k in sorted(returned)
+                             if str(k) in inside["written"]])
+    flush_ms = np.array([(returned[k] - flushed[k]) * 1e3 for k in sorted(flushed)])
     return {
         "printed_latency_median_ms": float(np.median(printed)),
         "printed_latency_p99_ms": float(np.percentile(printed, 99)),
         "printed_latency_max_ms": float(printed.max()),
+        "printed_after_flush_returned_median_ms": float(np.median(after_return)),
+        "printed_after_flush_returned_p99_ms": float(np.percentile(after_return, 99)),
+        "printed_after_flush_returned_max_ms": float(after_return.max()),
+        "writer_flush_ms_median": float(np.median(flush_ms)), "writer_flush_ms_p99": float(np.percentile(flush_ms, 99)),
         "fetch_ms_median": float(np.median(fetch)), "fetch_ms_p99": float(np.percentile(fetch, 99)),
         "fetch_ms_max": float(fetch.max()),
+        **{f"{name}_ms_{q}": float(np.percentile(stages[:, j], p)) for j, name in
+           enumerate(("wait_read", "unpack", "decode")) for q, p in (("median", 50), ("p99", 99))},
         "variant": variant,
         # inside the monitor: record handed over -> region II's line written (decode excluded)
         "work_to_line_ms_median": float(np.median(work)), "work_to_line_ms_p99": float(np.percentile(work, 99)),
@@ -306,6 +401,7 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now") -> dict:
         "alarm_latency_this_alarm_ms": (float((alarm_at - flushed[alarm_frame]) * 1e3)
                                         if alarm_frame is not None else None),
         "live_frames": int(len(lat)),
+        "live_log": live_log,
         "live_pace_s": pace,
     }
 
@@ -372,6 +468,8 @@ def main() -> None:
     ap.add_argument("--exact-64", action="store_true", help="also the exact value at 64x (minutes)")
     ap.add_argument("--threads", type=int, default=1, help="--scale: threads for the sampled searches")
     ap.add_argument("--latency-only", action="store_true", help="only the live alarm latency")
+    ap.add_argument("--live-log", default=None, help="latency: publish this simulator log's frames "
+                                                     "instead of the synthetic crack run")
     ap.add_argument("--latency-variants", nargs="?", const=",".join(LATENCY_VARIANTS), default=None,
                     help="with --latency-only: also each latency fix undone in turn, same run "
                          f"(optionally the comma-separated order; default {','.join(LATENCY_VARIANTS)})")
@@ -381,7 +479,8 @@ def main() -> None:
         for variant in (args.latency_variants.split(",") if args.latency_variants else ("now",)):
             load = os.getloadavg()[0]
             rows.append({"load_average_1min": round(load, 2),
-                         **latency(args.live_frames, args.live_frames * 2 // 3, args.pace, variant)})
+                         **latency(args.live_frames, args.live_frames * 2 // 3, args.pace, variant,
+                                   args.live_log)})
             print(json.dumps(rows[-1]), flush=True)
         return
     if args.scale:
@@ -391,7 +490,7 @@ def main() -> None:
         print(json.dumps(result) if args.json else "\n".join(json.dumps(r) for r in result["rows"]))
         return
     result = speed(args.frames, args.nx_frames)
-    result.update(latency(args.live_frames, args.live_frames * 2 // 3, args.pace))
+    result.update(latency(args.live_frames, args.live_frames * 2 // 3, args.pace, live_log=args.live_log))
     if not args.no_false_alarms:
         result.update(false_alarms())
     result["cpu_count"] = os.cpu_count()
