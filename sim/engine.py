@@ -332,6 +332,11 @@ class Engine:
                 raise BlowUpError(self.steps, self.t, self._reason(status, culprit), self.dt)
 
     def _reason(self, status: int, k: int) -> str:
+        if k == ks.PLATE:
+            if status == ks.NAN:
+                return "the plate's position or velocity is not finite (is its loading frame too stiff for its mass?)"
+            return (f"the plate moves at {abs(self._frame[P.FRAME_VY]):.3g} m/s, more than a tenth of a "
+                    f"grain radius per step (its loading frame is too stiff for its mass)")
         x, y = self._pos[k]
         v = math.hypot(*self._vel[k])
         if status == ks.NAN:

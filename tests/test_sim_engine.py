@@ -437,6 +437,33 @@ def test_plate_on_a_compliant_frame_comes_to_rest_where_spring_and_grain_balance
     assert 0.05 < fy < k * (y0 - crosshead)  # the grain took a real share of the travel
 
 
+def test_a_plate_whose_frame_is_too_stiff_for_its_mass_blows_up_with_a_message(base):
+    # omega dt = sqrt(k / M) dt >> 2: the leapfrog plate diverges, and the check names the plate
+    eng = Engine(base, np.array([[0.02, 0.0]]), np.array([R]))
+    eng.set_plate(PlateMotion(x_center=-0.02, y_bottom0=0.02, width=0.004, speed=0.01, load_duration=1.0,
+                              frame_stiffness=1e6, mass=1e-12, frame_damping=0.0))
+    with pytest.raises(BlowUpError, match="the plate.* too stiff for its mass"):
+        eng.advance(2000)
+
+
+def test_the_blow_up_check_holds_a_compliant_plate_to_the_grains_speed_limit(base):
+    from sim.kernels import params as P
+    from sim.kernels import step as ks
+
+    eng = Engine(base, np.array([[0.0, 0.0]]), np.array([R]))
+    prm = eng.parameters
+    frame = np.zeros(P.N_FRAME)
+    frame[[P.FRAME_K, P.FRAME_MASS]] = 1000.0, 0.0024
+    limit = math.sqrt(prm[P.V_LIMIT2])
+    state = (eng._pos, eng._vel, eng._omega, prm)
+    frame[P.FRAME_VY] = -0.99 * limit
+    assert ks.check_state(*state, frame)[0] == ks.OK
+    frame[P.FRAME_VY] = -1.01 * limit
+    assert tuple(ks.check_state(*state, frame)) == (ks.TOO_FAST, ks.PLATE)
+    frame[P.FRAME_K] = 0.0  # a rigid frame's plate moves as prescribed: nothing to check
+    assert ks.check_state(*state, frame)[0] == ks.OK
+
+
 def test_a_compliant_frame_needs_a_plate_mass(base):
     eng = Engine(base, np.array([[0.0, 0.0]]), np.array([R]))
     with pytest.raises(ValueError, match="mass"):

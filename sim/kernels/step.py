@@ -382,9 +382,19 @@ def particle_pass(t, pos, vel, omega, radius, mass, inertia, fixed, slot_ptr, sl
     return moved
 
 
+#: the culprit :func:`check_state` names when it is the plate on a compliant frame, not a grain
+PLATE = -2
+
+
 @jit
-def check_state(pos, vel, omega, prm):
-    """Blow-up check: ``(status, particle)``; status OK, NAN, ESCAPED or TOO_FAST."""
+def check_state(pos, vel, omega, prm, frame):
+    """Blow-up check: ``(status, particle)``; status OK, NAN, ESCAPED or TOO_FAST, particle
+    :data:`PLATE` for a plate on a compliant frame (held to the grains' speed limit)."""
+    if frame[P.FRAME_K] > 0.0:
+        if not (math.isfinite(frame[P.FRAME_Y]) and math.isfinite(frame[P.FRAME_VY])):
+            return NAN, PLATE
+        if frame[P.FRAME_VY] * frame[P.FRAME_VY] > prm[P.V_LIMIT2]:
+            return TOO_FAST, PLATE
     margin = prm[P.ESCAPE_MARGIN]
     for k in range(pos.shape[0]):
         x = pos[k, 0]
@@ -426,7 +436,7 @@ def run_steps(n_steps, step0, t_origin, check_every, pos, vel, omega, radius, ma
             frame_step(t, plate_f, prm, frame)
         s += 1
         if (step0 + s) % check_every == 0 or s == n_steps or moved > 0:
-            status, culprit = check_state(pos, vel, omega, prm)
+            status, culprit = check_state(pos, vel, omega, prm, frame)
             if status != OK:
                 break
         if moved > 0:
