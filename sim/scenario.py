@@ -481,8 +481,10 @@ LOG_SIZE_FACTOR = 0.30
 
 #: fields an older log's scenario may lack, with the value that reproduces the model it ran
 _ADDED_LATER: dict[str, dict[str, Any]] = {"probe_e": {"mode": "followed"}, "bond": {"softening": 0.0},
-                                           "plate": {"frame_stiffness": 0.0, "mass": 0.0024,
-                                                     "frame_damping": 1.0}}
+                                           # rigid, as every plate before compliant frames (its
+                                           # mass and damping then do nothing: the defaults)
+                                           "plate": {"frame_stiffness": 0.0, "mass": Plate.mass,
+                                                     "frame_damping": Plate.frame_damping}}
 _TOP_ADDED_LATER: dict[str, Any] = {"strength_reduction_rolling": False, "strength_reduction_normal": False}
 
 _SECTIONS = {"box": Box, "pile": Pile, "material": Material, "bond": Bond, "plate": Plate,

@@ -113,8 +113,8 @@ def srm(scenario, positions, k_min, k_max, tolerance, duration, velocity_thresho
     """Strength-reduction safety factor F_s for each plate position (paper section 4.2).
 
     Bisects k (tangential bond strength and tan(friction) divided by k, rolling friction
-    with --reduce-rolling, the bonds' normal strength with --reduce-normal) between --k-min and --k-max; a run failed when the E velocity has
-    not returned to near zero at its end.
+    with --reduce-rolling, the bonds' normal strength with --reduce-normal) between --k-min
+    and --k-max; a run failed when the E velocity has not returned to near zero at its end.
     """
     from .srm import srm as run_srm, write_report
 

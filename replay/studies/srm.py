@@ -129,9 +129,11 @@ def failure_measures(result: ReplayResult, window: float) -> dict[str, float]:
             "kinetic_energy_j": ke}
 
 
-#: what k divides in every scenario (eqs. 13-14); the rolling friction and the bonds' normal
-#: strength are added when asked
+#: what k divides in every scenario (eqs. 13-14)
 ALWAYS_REDUCED = ("bond shear strength", "tan(friction)")
+#: what k divides besides when the scenario's flag says so: flag -> what, in words
+REDUCED_WHEN_ASKED = {"strength_reduction_rolling": "rolling friction",
+                      "strength_reduction_normal": "bond normal strength"}
 
 
 @dataclass(frozen=True)
@@ -188,8 +190,9 @@ def _diff(a, b):
 def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", "B", "C"),
         k_min: float = 1.0, k_max: float = 1.5, tolerance: float = 0.005,
         velocity_threshold: float = REST_SPEED, window: float = REST_WINDOW, duration: float | None = None,
-        reduce_rolling: bool | None = None, reduce_normal: bool | None = None, workers: int | None = None, scheduler: str | None = None,
-        runs_dir=None, cache_dir=None, on_run: Callable[[RunOutcome], None] | None = None) -> SrmResult:
+        reduce_rolling: bool | None = None, reduce_normal: bool | None = None, workers: int | None = None,
+        scheduler: str | None = None, runs_dir=None, cache_dir=None,
+        on_run: Callable[[RunOutcome], None] | None = None) -> SrmResult:
     """Find the critical strength-reduction factor for each position by bisection.
 
     Parameters
@@ -243,8 +246,7 @@ def srm(scenario: str | Scenario = "paper", *, positions: Sequence[str] = ("A", 
                 rows.append({"position": p, "k": k, "failed": failed, **m,
                              "e_settle_time_s": e.return_to_rest(speed=velocity_threshold, window=window),
                              **result.run_summary.to_dict()})
-    reduces = ALWAYS_REDUCED + (("rolling friction",) if base.strength_reduction_rolling else ()) + (
-        ("bond normal strength",) if base.strength_reduction_normal else ())
+    reduces = ALWAYS_REDUCED + tuple(what for flag, what in REDUCED_WHEN_ASKED.items() if getattr(base, flag))
     return SrmResult(positions=searches, rows=rows, velocity_threshold=velocity_threshold, window=window,
                      reduces=reduces, e_speed=e_speed)
 
