@@ -315,6 +315,20 @@ else:
 LATENCY_VARIANTS = ("now", "poll_2ms", "gc_on", "no_warm_up", "as_before")
 
 
+def _ms_since(start: dict[int, float], stamps: dict[str, float]) -> np.ndarray:
+    """ms from ``start[k]`` to ``stamps[str(k)]`` (wall clock, s; JSON keys are strings) for
+    every frame ``k`` in both, in frame order."""
+    return np.array([(stamps[str(k)] - start[k]) * 1e3 for k in sorted(start) if str(k) in stamps])
+
+
+_QUANTILES = {"median": np.median, "p99": lambda v: np.percentile(v, 99), "max": np.max}
+
+
+def _spread(values: np.ndarray, key: str, quantiles=("median", "p99", "max")) -> dict[str, float]:
+    """``{key.format(q): q of values}`` for q in ``quantiles`` (median, p99, max)."""
+    return {key.format(q): float(_QUANTILES[q](values)) for q in quantiles}
+
+
 def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log: str | None = None) -> dict:
     """Flush -> line latencies of a live monitor (see the module docstring); ``live_log``: publish
     that log's frames instead of the synthetic crack run (``frames`` and ``crack`` unused)."""
@@ -362,42 +376,31 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log
     lat = np.array([(line_at[k] - flushed[k]) * 1e3 for k in sorted(flushed) if k in line_at])
     work = np.array(inside["work_to_line_ms"])
     # flush -> record handed to the monitor: poll wait, read, parse, decode (and scheduling)
-    fetch = np.array([(inside["handed"][str(k)] - flushed[k]) * 1e3 for k in sorted(flushed)
-                      if str(k) in inside["handed"]])
+    fetch = _ms_since(flushed, inside["handed"])
     # flush -> the line printed (written and flushed to stdout by the monitor); ``lat`` adds the
     # hop through the pipe to this process and its wake-up, which a terminal or a log shipper
     # reading the monitor's output adds in its own way
-    printed = np.array([(inside["written"][str(k)] - flushed[k]) * 1e3 for k in sorted(flushed)
-                        if str(k) in inside["written"]])
+    printed = _ms_since(flushed, inside["written"])
     # the fetch in three: flush started -> chunk in hand (the poll's wait and the read), -> the
     # frame's decoding begins (decompression, CRC, records), -> decoded
     stages = np.array([[(inside["decoding"][str(k)][j] - (flushed[k] if j == 0 else inside["decoding"][str(k)][j - 1]))
                         * 1e3 for j in range(3)] for k in sorted(flushed) if str(k) in inside["decoding"]])
     # the same from the flush's return (as this benchmark measured it before), for comparison
-    after_return = np.array([(inside["written"][str(k)] - returned[k]) * 1e3 for k in sorted(returned)
-                             if str(k) in inside["written"]])
+    after_return = _ms_since(returned, inside["written"])
     flush_ms = np.array([(returned[k] - flushed[k]) * 1e3 for k in sorted(flushed)])
     return {
-        "printed_latency_median_ms": float(np.median(printed)),
-        "printed_latency_p99_ms": float(np.percentile(printed, 99)),
-        "printed_latency_max_ms": float(printed.max()),
-        "printed_after_flush_returned_median_ms": float(np.median(after_return)),
-        "printed_after_flush_returned_p99_ms": float(np.percentile(after_return, 99)),
-        "printed_after_flush_returned_max_ms": float(after_return.max()),
-        "writer_flush_ms_median": float(np.median(flush_ms)), "writer_flush_ms_p99": float(np.percentile(flush_ms, 99)),
-        "fetch_ms_median": float(np.median(fetch)), "fetch_ms_p99": float(np.percentile(fetch, 99)),
-        "fetch_ms_max": float(fetch.max()),
-        **{f"{name}_ms_{q}": float(np.percentile(stages[:, j], p)) for j, name in
-           enumerate(("wait_read", "unpack", "decode")) for q, p in (("median", 50), ("p99", 99))},
+        **_spread(printed, "printed_latency_{}_ms"),
+        **_spread(after_return, "printed_after_flush_returned_{}_ms"),
+        **_spread(flush_ms, "writer_flush_ms_{}", ("median", "p99")),
+        **_spread(fetch, "fetch_ms_{}"),
+        **{k: v for j, name in enumerate(("wait_read", "unpack", "decode"))
+           for k, v in _spread(stages[:, j], name + "_ms_{}", ("median", "p99")).items()},
         "variant": variant,
         # inside the monitor: record handed over -> region II's line written (decode excluded)
-        "work_to_line_ms_median": float(np.median(work)), "work_to_line_ms_p99": float(np.percentile(work, 99)),
-        "work_to_line_ms_max": float(work.max()),
+        **_spread(work, "work_to_line_ms_{}"),
         "gc_pauses": inside["gc_pauses"], "gc_pause_ms_max": inside["gc_pause_ms_max"],
         "alarm_latency_first_frame_ms": float(lat[0]),
-        "alarm_latency_median_ms": float(np.median(lat)),
-        "alarm_latency_p99_ms": float(np.percentile(lat, 99)),
-        "alarm_latency_max_ms": float(lat.max()),
+        **_spread(lat, "alarm_latency_{}_ms"),
         "alarm_latency_this_alarm_ms": (float((alarm_at - flushed[alarm_frame]) * 1e3)
                                         if alarm_frame is not None else None),
         "live_frames": int(len(lat)),
