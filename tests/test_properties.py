@@ -222,6 +222,12 @@ def _same_frame(f: Frame) -> bool:
         for k in f.contacts.__dataclass_fields__)
 
 
+def _records_closed(path: Path) -> list:
+    """Every record by the file reader, the file closed however the read ends."""
+    with open_log(path) as log:
+        return list(log.records())
+
+
 def _read_all(path: Path) -> tuple[list[Frame] | None, list[Frame] | None]:
     """Frames by the file reader and by the stream reader; None where LogFormatError ended it.
 
@@ -231,7 +237,7 @@ def _read_all(path: Path) -> tuple[list[Frame] | None, list[Frame] | None]:
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # any warning but a LogWarning is a finding
         warnings.simplefilter("ignore", LogWarning)
-        for read in (lambda: list(open_log(path).records()),
+        for read in (lambda: _records_closed(path),
                      lambda: list(read_stream(io.BytesIO(path.read_bytes())))):
             try:
                 out.append([r for r in read() if isinstance(r, Frame)])
