@@ -518,7 +518,8 @@ def test_packing_without_gravity_is_refused(tmp_path):
 def test_a_fifo_given_as_a_log_file_is_refused_not_waited_on(runner, tmp_path):
     fifo = tmp_path / "pipe.mcap"
     os.mkfifo(fifo)
-    for command in (["log", "info", str(fifo)], ["replay", str(fifo)], ["monitor", str(fifo)]):
+    for command in (["log", "info", str(fifo)], ["replay", str(fifo)], ["monitor", str(fifo)],
+                    ["monitor", str(fifo), "--follow"]):
         one_line_error(runner.invoke(main, command), "not a regular file")
 
 

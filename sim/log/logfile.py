@@ -54,7 +54,7 @@ from .format import (
     log_time_ns,
 )
 from .parser import ChunkRef, Cursor, Decoder, Message, ShortRecord, Splitter
-from .readers import ReaderBase, truncation_message
+from .readers import ReaderBase, not_a_file_message, truncation_message
 
 __all__ = ["LogFile", "open_log"]
 
@@ -85,7 +85,7 @@ class LogFile(ReaderBase):
         self.name = str(self.path)
         try:
             if not stat.S_ISREG(os.stat(self.path).st_mode):  # a FIFO would block the open for ever
-                raise LogFormatError(f"{self.name}: not a regular file (read a pipe or stdin as -)")
+                raise LogFormatError(not_a_file_message(self.name))
             self._file = open(self.path, "rb")
         except FileNotFoundError:
             raise FileNotFoundError(f"{self.name}: no such log file") from None

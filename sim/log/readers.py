@@ -37,6 +37,7 @@ import fcntl
 import itertools
 import json
 import os
+import stat
 import time
 import warnings
 from pathlib import Path
@@ -122,6 +123,11 @@ class ReaderBase:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+def not_a_file_message(name: str) -> str:
+    """Why a FIFO, socket or device is refused as a log file (opening one would block for ever)."""
+    return f"{name}: not a regular file (read a pipe or stdin as -)"
 
 
 def truncation_message(name: str, frames: int, cut: int, partial: bool, unfinished: str) -> str:
@@ -246,12 +252,18 @@ class LogFollower(SequentialReader):
         start = time.monotonic()
         while True:
             try:
-                return os.open(self.path, os.O_RDONLY | os.O_CLOEXEC)
+                # non-blocking, so that a FIFO's open does not wait for a writer for ever
+                fd = os.open(self.path, os.O_RDONLY | os.O_CLOEXEC | os.O_NONBLOCK)
             except FileNotFoundError:
                 if self.wait_timeout is not None and time.monotonic() - start > self.wait_timeout:
                     raise FileNotFoundError(f"{self.path}: no such log after waiting "
                                             f"{self.wait_timeout:g} s") from None
                 time.sleep(self.poll_interval)
+                continue
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                os.close(fd)
+                raise LogFormatError(not_a_file_message(self.name))
+            return fd
 
     @staticmethod
     def _writer_alive(fd: int) -> bool:
