@@ -37,7 +37,6 @@ Examples
 
 from __future__ import annotations
 
-from collections import deque
 
 import numpy as np
 
@@ -65,16 +64,6 @@ def sorted_unique(keys: np.ndarray) -> np.ndarray:
     keep[0] = True
     np.not_equal(s[1:], s[:-1], out=keep[1:])
     return s[keep]
-
-
-def in_sorted(keys: np.ndarray, sorted_keys: np.ndarray) -> np.ndarray:
-    """Which of ``keys`` occur in the sorted array ``sorted_keys``, ``(len(keys),)`` bool
-    (one binary search per key; ``np.isin`` re-sorts both arrays each call)."""
-    if len(sorted_keys) == 0:
-        return np.zeros(len(keys), dtype=bool)
-    at = np.searchsorted(sorted_keys, keys)
-    np.minimum(at, len(sorted_keys) - 1, out=at)
-    return sorted_keys[at] == keys
 
 
 def keys_to_edges(keys: np.ndarray) -> np.ndarray:
@@ -164,15 +153,22 @@ class PersistentContacts(EdgeRule):
         self.frames = frames
         self.base = base if base is not None else AllContacts()
         self.name = "persistent" if frames == 2 else f"persistent:{frames}"
-        self._history: deque[np.ndarray] = deque(maxlen=frames)
+        # each pair's run of consecutive frames (capped at K), so a frame costs the same for any K
+        self._keys = np.empty(0, dtype=np.int64)
+        self._runs = np.empty(0, dtype=np.int64)
+        self._seen = 0  # frames so far: before K of them, a pair needs every frame seen
 
     def edge_keys(self, contacts: Contacts) -> np.ndarray:
         keys = self.base.edge_keys(contacts)
-        self._history.append(keys)
-        out = keys
-        for older in list(self._history)[:-1]:
-            out = out[in_sorted(out, older)]
-        return out
+        if len(self._keys):
+            at = np.searchsorted(self._keys, keys)
+            np.minimum(at, len(self._keys) - 1, out=at)
+            runs = np.where(self._keys[at] == keys, np.minimum(self._runs[at] + 1, self.frames), 1)
+        else:
+            runs = np.ones(len(keys), dtype=np.int64)
+        self._keys, self._runs = keys, runs
+        self._seen = min(self._seen + 1, self.frames)
+        return keys[runs >= self._seen]
 
     def mask(self, contacts: Contacts) -> np.ndarray:  # pragma: no cover - stateful
         raise TypeError("PersistentContacts depends on earlier frames; use edges()")

@@ -84,3 +84,29 @@ def test_sorted_unique_equals_numpy():
     for n in (0, 1, 2, 50, 1000):
         k = rng.integers(0, 40, n).astype(np.int64)
         assert sorted_unique(k).tolist() == np.unique(k).tolist()
+
+
+def _persistent_by_intersection(frames_keys, k):
+    """Independent reference: a pair is an edge when it is in this frame and in each of the
+    k - 1 frames before it (fewer while fewer have been seen)."""
+    out = []
+    for n, keys in enumerate(frames_keys):
+        window = frames_keys[max(0, n - k + 1):n + 1]
+        out.append(sorted(set.intersection(*map(set, window))))
+    return out
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 7, 1000])
+def test_persistent_equals_the_intersection_of_the_last_k_frames(k):
+    rng = np.random.default_rng(k)
+    pool = [(a, b) for a in range(8) for b in range(a + 1, 8)]
+    frames = []
+    for _ in range(40):  # contacts that come and go, some for good
+        pick = [p for p in pool if rng.random() < (0.9 if p[0] < 3 else 0.5)]
+        frames.append(contacts(pick, np.ones(len(pick)), np.zeros(len(pick), dtype=int)))
+    rule = make_edge_rule(f"persistent:{k}")
+    got = [[tuple(e) for e in rule.edges(f).tolist()] for f in frames]
+    want_keys = _persistent_by_intersection([make_edge_rule("all").edge_keys(f).tolist() for f in frames], k)
+    want = [[tuple(e) for e in keys_to_edges(np.array(w, dtype=np.int64)).tolist()] for w in want_keys]
+    assert got == want
+    assert sum(map(len, want)) > 0  # the frames keep some pairs for k frames at a time
