@@ -25,7 +25,6 @@ import dataclasses
 import functools
 import math
 import os
-import stat
 import struct
 import warnings
 from pathlib import Path
@@ -54,7 +53,7 @@ from .format import (
     log_time_ns,
 )
 from .parser import ChunkRef, Cursor, Decoder, Message, ShortRecord, Splitter
-from .readers import ReaderBase, not_a_file_message, truncation_message
+from .readers import ReaderBase, open_regular_file, truncation_message
 
 __all__ = ["LogFile", "open_log"]
 
@@ -84,9 +83,7 @@ class LogFile(ReaderBase):
         self.path = Path(path)
         self.name = str(self.path)
         try:
-            if not stat.S_ISREG(os.stat(self.path).st_mode):  # a FIFO would block the open for ever
-                raise LogFormatError(not_a_file_message(self.name))
-            self._file = open(self.path, "rb")
+            self._file = os.fdopen(open_regular_file(self.path, self.name), "rb")
         except FileNotFoundError:
             raise FileNotFoundError(f"{self.name}: no such log file") from None
         try:

@@ -125,9 +125,18 @@ class ReaderBase:
         self.close()
 
 
-def not_a_file_message(name: str) -> str:
-    """Why a FIFO, socket or device is refused as a log file (opening one would block for ever)."""
-    return f"{name}: not a regular file (read a pipe or stdin as -)"
+def open_regular_file(path: str | os.PathLike, name: str) -> int:
+    """A read-only file descriptor of the log file ``path`` (``name`` in messages).
+
+    A FIFO, socket or device is refused with a one-line :class:`LogFormatError`. The open is
+    non-blocking, so that a FIFO's open does not wait for a writer for ever (the flag changes
+    nothing for a regular file's reads); ``FileNotFoundError`` passes through.
+    """
+    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | os.O_NONBLOCK)
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise LogFormatError(f"{name}: not a regular file (read a pipe or stdin as -)")
+    return fd
 
 
 def truncation_message(name: str, frames: int, cut: int, partial: bool, unfinished: str) -> str:
@@ -252,18 +261,12 @@ class LogFollower(SequentialReader):
         start = time.monotonic()
         while True:
             try:
-                # non-blocking, so that a FIFO's open does not wait for a writer for ever
-                fd = os.open(self.path, os.O_RDONLY | os.O_CLOEXEC | os.O_NONBLOCK)
+                return open_regular_file(self.path, self.name)
             except FileNotFoundError:
                 if self.wait_timeout is not None and time.monotonic() - start > self.wait_timeout:
                     raise FileNotFoundError(f"{self.path}: no such log after waiting "
                                             f"{self.wait_timeout:g} s") from None
                 time.sleep(self.poll_interval)
-                continue
-            if not stat.S_ISREG(os.fstat(fd).st_mode):
-                os.close(fd)
-                raise LogFormatError(not_a_file_message(self.name))
-            return fd
 
     @staticmethod
     def _writer_alive(fd: int) -> bool:
