@@ -383,8 +383,8 @@ def latency(frames: int, crack: int, pace: float, variant: str = "now", live_log
     printed = _ms_since(flushed, inside["written"])
     # the fetch in three: flush started -> chunk in hand (the poll's wait and the read), -> the
     # frame's decoding begins (decompression, CRC, records), -> decoded
-    stages = np.array([[(inside["decoding"][str(k)][j] - (flushed[k] if j == 0 else inside["decoding"][str(k)][j - 1]))
-                        * 1e3 for j in range(3)] for k in sorted(flushed) if str(k) in inside["decoding"]])
+    stages = 1e3 * np.diff([[flushed[k], *inside["decoding"][str(k)]] for k in sorted(flushed)
+                            if str(k) in inside["decoding"]], axis=1)
     # the same from the flush's return (as this benchmark measured it before), for comparison
     after_return = _ms_since(returned, inside["written"])
     flush_ms = np.array([(returned[k] - flushed[k]) * 1e3 for k in sorted(flushed)])
