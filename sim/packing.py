@@ -348,7 +348,8 @@ class PackedPile:
     @classmethod
     def load(cls, path: Path) -> "PackedPile":
         """Read a file written by :meth:`save` (``allow_pickle=False``)."""
-        with np.load(path, allow_pickle=False) as npz:
+        # the file is ours to close: np.load leaves the one it opened open when the zip is corrupt
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
         facts = json.loads(str(arrays.pop("_facts")))
         key = str(arrays.pop("_key"))
